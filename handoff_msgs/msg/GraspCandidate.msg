@@ -12,4 +12,5 @@ float64 quality                     # normalized quality q (see README: quality 
 bool ik_feasible
 string[] arm_joint_names
 float64[] arm_joint_positions       # IK solution for the grasp [rad], empty if none
-string rejection_reason             # empty when the candidate is accepted
+uint8 rejection_code                # handoff_msgs/RejectionCode; NONE when accepted
+string rejection_reason             # text for people; empty when accepted

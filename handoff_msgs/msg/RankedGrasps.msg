@@ -7,3 +7,4 @@ handoff_msgs/RankedGrasp[] grasps   # best first
 bool pairs_evaluated                # receivers were evaluated (Algorithm 1 steps 3-7)
 string[] stage_names
 float64[] stage_seconds             # wall time per stage [s]
+handoff_msgs/GraspCandidate[] rejected  # hander candidates dropped, each with its code

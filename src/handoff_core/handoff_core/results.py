@@ -7,11 +7,36 @@ plan can be inspected after the fact.
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from handoff_core.transforms import matrix_to_quat
+
+
+class RejectionCode(enum.IntEnum):
+    """Why a candidate was dropped: one code per candidate, the text beside it is for people.
+
+    Mirrored one to one by the constants of handoff_msgs/msg/RejectionCode; code
+    decides on these values and never parses a reason text.
+    """
+
+    NONE = 0
+    # grasp synthesis (hander and receiver planners)
+    PENETRATES_OBJECT = 1
+    NO_IK = 2
+    NO_FORCE_CLOSURE = 3
+    COLLISION_WITH_HANDER = 4
+    NO_CANDIDATE = 5
+    # motion planning
+    GOAL_COLLISION = 10
+    START_COLLISION = 11
+    APPROACH_IK = 12
+    APPROACH_COLLISION = 13
+    PLANNING_TIMEOUT = 14
+    TIMING = 15
+    TRAJECTORY_COLLISION = 16
 
 
 @dataclass(frozen=True)
