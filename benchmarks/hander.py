@@ -15,8 +15,9 @@ import time
 import numpy as np
 
 from handoff_core.annealing import Schedule, anneal
+from handoff_core.cost_models import HanderCostModel
 from handoff_core.grasp_state import GraspStateSpace
-from handoff_core.hander_planner import GraspCostModel, HanderParams, HanderPlanner, finger_reach
+from handoff_core.hander_planner import HanderParams, HanderPlanner
 from handoff_core.heuristics import HeuristicWeights
 from handoff_core.objects import KNOWN_OBJECT_IDS, load_object
 from handoff_core.scene import load_scene
@@ -61,8 +62,8 @@ def chains(scene, object_ids=("cube", "large_cylinder"), seeds=(0, 1, 2)) -> Non
         obj = load_object(object_id)
         X_BO = invert_pose(scene.arm("hander").X_WB) @ scene.object_pose_on_table(obj.vertices)
         table = scene.table.top_plane_in(scene.arm("hander").X_WB @ X_BO)
-        space = GraspStateSpace.for_object(obj, gripper.eigengrasps.shape[0], finger_reach(gripper))
-        cost = GraspCostModel(obj, gripper, space, HeuristicWeights(), 8, table)
+        space = GraspStateSpace.for_grasp(obj, gripper)
+        cost = HanderCostModel(obj, gripper, space, HeuristicWeights(), 8, table)
         for n_chains in (1, 8, 32, 64):
             best, elapsed = [], 0.0
             for seed in seeds:

@@ -6,8 +6,9 @@
 - Planning: 100 random reachable pre-grasp goals in the handoff scene (table, cube at
   rest, receiver at home): palm poses fk(q) of random collision-free configurations
   (1 cm clearance) whose palm lies above the table, planned from the hander's home by
-  the full pipeline (IK -> OMPL RRTConnect -> simplification -> TOPP-RA -> dense check).
-  Reported: OMPL search time (median, p95), pipeline success, whole request time.
+  the full pipeline (IK -> OMPL RRTConnect -> simplification -> TOPP-RA -> dense check of
+  the executed cubic curve). Reported: OMPL search time (median, p95), pipeline success,
+  whole request time, failures by RejectionCode.
 
 Targets: IK success >= 99 %, planning median <= 100 ms, planning success >= 99 %.
 Run: `python -m benchmarks.motion` (or `run(report)` from a driver).
@@ -23,6 +24,7 @@ import numpy as np
 
 from handoff_core.motion import CheckMode, MotionPlanner
 from handoff_core.objects import load_object
+from handoff_core.results import RejectionCode
 from handoff_core.scene import load_scene
 from handoff_core.transforms import invert_pose
 
@@ -82,7 +84,7 @@ def planning_figures(
         if "planning" in result.stage_seconds:
             ompl.append(result.planning_seconds)
         ok += bool(result.success)
-        reasons[result.reason or "ok"] += 1
+        reasons[result.code.name] += 1
     return (
         {
             "planning_success_rate": ok / n,
@@ -111,9 +113,9 @@ def run(report: Report | None = None) -> dict[str, float]:
     report("OMPL planning p95", 1e3 * plan["planning_p95_s"], "ms")
     report("whole request median", 1e3 * plan["request_median_s"], "ms")
     report("whole request p95", 1e3 * plan["request_p95_s"], "ms")
-    failures = {k: v for k, v in reasons.items() if k != "ok"}
+    failures = {k: v for k, v in reasons.items() if k != RejectionCode.NONE.name}
     if failures:
-        print(f"failures by reason: {failures}")
+        print(f"failures by rejection code: {failures}")
     return figures
 
 

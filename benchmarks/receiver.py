@@ -24,7 +24,7 @@ def main(workers: int = 2) -> None:
     scene = load_scene()
     hander = HanderPlanner.from_scene(scene, "hander")
     receiver = ReceiverPlanner.from_scene(scene, "receiver")
-    G = scene.target_angle()
+    target_angle = scene.target_angle()
     print(f"thesis eq 5.1 estimate: {THESIS_SECONDS:.0f} s per object; {workers} workers")
     print(
         f"{'object':>15} {'total [s]':>9} {'hander [s]':>10} {'receivers [s]':>13} "
@@ -40,7 +40,7 @@ def main(workers: int = 2) -> None:
             obj,
             X_BO,
             HanderParams(n_iterations=N, k=K, seed=0),
-            ReceiverParams(n_iterations=N, k=K, seed=0, target_angle=G),
+            ReceiverParams(n_iterations=N, k=K, seed=0, target_angle=target_angle),
             workers=workers,
         )
         wall = time.perf_counter() - start
@@ -49,7 +49,7 @@ def main(workers: int = 2) -> None:
         print(
             f"{object_id:>15} {wall:>9.1f} {wall - plan.timing['receivers']:>10.1f} "
             f"{plan.timing['receivers']:>13.1f} {THESIS_SECONDS / wall:>7.0f}x "
-            f"{plan.grasps[0].q_p:>9.3f} {free:>4}/{pairs:<5}"
+            f"{plan.grasps[0].Q_p:>9.3f} {free:>4}/{pairs:<5}"
         )
 
 

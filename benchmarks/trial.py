@@ -3,8 +3,10 @@
     python -m benchmarks.trial [--seeds 5] [--objects cube,sphere] [--json out.json]
 
 Each trial plans hander grasps (HanderPlanner, default n_h) for the object resting on the
-table, executes the rank-1 grasp in PyBullet (approach, close until stall, lift 10 cm,
-hold 2 s with a shake) and counts a success when the object is still in the hand. Prints
+table, plans every arm motion with the motion stack (OMPL transit, straight approach,
+straight lift; TOPP-RA, dense check), executes the rank-1 grasp in PyBullet (approach,
+close until stall, lift 10 cm, hold 2 s with a shake) and counts a success when the
+object is still in the hand; a grasp with no motion plan fails at "transfer". Prints
 an object x seed table, per-object success rates, the failure reasons and the physical
 settings used; `main()` returns 0.
 """

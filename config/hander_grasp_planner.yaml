@@ -17,6 +17,7 @@
     gws_mu: 0.5                   # Coulomb friction of the GWS cones
     gws_cone_edges: 8
     progress_period: 1.0          # s between progress log lines
-    # Algorithm 1 steps 3-7 (PlanHandoff.evaluate_pairs): receiver services, round-robin
-    receiver_services: ["/evaluate_receiver_grasps"]
+    # Algorithm 1 steps 3-7 (PlanHandoff.evaluate_pairs): receiver services, round-robin;
+    # relative names resolve in the hander's namespace (receiver_1/evaluate_receiver_grasps)
+    receiver_services: ["evaluate_receiver_grasps"]
     receiver_timeout: 120.0       # s for all receiver evaluations of one plan

@@ -3,12 +3,12 @@
 /**:
   ros__parameters:
     scene: scenes/handoff.yaml    # relative to the config directory
-    arms: [hander, receiver]      # one namespace /<arm> per simulated arm
+    arms: [hander, receiver]      # one sub-namespace <arm> per simulated arm
     object: ""                    # object at start, resting on the table ("" = the scene's)
     gui: false                    # true: PyBullet GUI; false: headless (DIRECT)
     time_step: 0.0020833333333333333  # 1/480 s physics step (at most 1/240 s)
     real_time: true               # pace the physics with the wall clock
-    joint_state_rate: 100.0       # Hz, /<arm>/joint_states
+    joint_state_rate: 100.0       # Hz, <arm>/joint_states
     tracking_tolerance: 0.01      # rad, final tracking error of a successful trajectory
     density: 500.0                # kg/m^3, object mass = density x mesh volume (ESTIMATE)
     mu_object: 0.0                # finger pad-object friction; 0 = the gripper yaml's (0.5)

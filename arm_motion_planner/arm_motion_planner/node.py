@@ -1,16 +1,26 @@
 """arm_motion_planner: collision-free JACO trajectories (thesis Ch. 4.2 and Ch. 4 step 2).
 
+Names are relative (handoff_ros.graph); below they are shown as in the default graph,
+under a namespace (``--ros-args -r __ns:=/<ns>``) they are /<ns>/...
+
 - service /plan_arm_trajectory (handoff_msgs/srv/PlanArmTrajectory): one arm to a palm
   pose X_BG (optionally through a pre-grasp `approach_distance` back along the palm's
-  -z, then a straight approach) or to a joint configuration; `execute` publishes the
-  result. `planning_seconds` is the wall time of the whole request (IK, OMPL, timing,
-  checks). GOAL_JOINTS ignores approach_distance.
+  -z, then a straight approach), to a joint configuration, or (GOAL_CARTESIAN) along a
+  straight palm line from the measured configuration to X_BG at most `max_palm_speed`
+  (a lift, a retreat: `MotionPlanner.plan_cartesian`); `holding_object` leaves the
+  object out of the arm's obstacles (it is in the hand); `execute` publishes the result.
+  A failure answers its `rejection_code` (handoff_msgs/RejectionCode) and a text.
+  `planning_seconds` is the wall time of the whole request (IK, OMPL, timing, checks).
+  GOAL_JOINTS and GOAL_CARTESIAN ignore approach_distance.
 - subscription /handoff/ranked_grasps (handoff_msgs/msg/RankedGrasps, transient local):
   the grasps are tried in rank order with the `approach_distance` parameter; the first
-  feasible plan is published; every failure is logged with its reason.
+  feasible plan is published; every attempt, with the code of each failure, is
+  published on /<arm>/grasp_attempts (handoff_msgs/msg/GraspAttempts, reliable,
+  transient local, depth 1) after each message handled.
 - subscriptions /<arm>/joint_states (sensor_msgs/JointState): the start of every plan,
   and the pose of the other arm as an obstacle; the scene's home configuration until a
-  state arrives.
+  state arrives; the finger joints, when a state has them all, shape each hand's
+  collision model (open until then).
 - publishers /<arm>/joint_trajectory (trajectory_msgs/JointTrajectory, reliable).
 
 Obstacles: the scene's table, the other arm, and the object: the one of the last ranked
@@ -26,28 +36,20 @@ import time
 import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from arm_motion_planner import conversions
 from handoff_core.errors import HandoffError, PlanningError
 from handoff_core.motion import JointPlannerParams, MotionParams, MotionPlanner, WorldState
 from handoff_core.objects import load_object
 from handoff_core.scene import load_scene
-from handoff_core.transforms import invert_pose
-from handoff_msgs.msg import RankedGrasps
+from handoff_msgs.msg import GraspAttempt as GraspAttemptMsg
+from handoff_msgs.msg import GraspAttempts, RankedGrasps
 from handoff_msgs.srv import PlanArmTrajectory
 from handoff_ros import conversions as ros_conversions
+from handoff_ros import graph
 from handoff_ros.parameters import ParameterSpec, declare, values
 from handoff_ros.runtime import introspect, refuse, spin_node
-
-RANKED_QOS = QoSProfile(
-    depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE
-)
-TRAJECTORY_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-# Best effort accepts both reliable and best-effort joint state publishers.
-STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 PARAMETERS = [
     ParameterSpec("scene", "scenes/handoff.yaml", "Scene file (relative to the config dir)."),
@@ -145,58 +147,71 @@ class ArmMotionPlannerNode(Node):
         self._plan_lock = threading.Lock()
         self._state_lock = threading.Lock()
         self._positions: dict[str, np.ndarray] = {}
+        self._fingers: dict[str, np.ndarray] = {}
         self._object: tuple[object, np.ndarray, str] | None = None
         if p["use_scene_object"]:
             obj = load_object(self._scene.object_spec)
             self._object = (obj.mesh, self._scene.object_pose_on_table(obj.vertices), obj.name)
         states = ReentrantCallbackGroup()
         self._trajectory_pubs = {}
+        self._attempt_pubs = {}
         for name in self._planner.arms:
             self._trajectory_pubs[name] = self.create_publisher(
-                JointTrajectory, f"/{name}/joint_trajectory", TRAJECTORY_QOS
+                JointTrajectory, graph.joint_trajectory(name), graph.COMMAND_QOS
+            )
+            self._attempt_pubs[name] = self.create_publisher(
+                GraspAttempts, graph.grasp_attempts(name), graph.RESULT_QOS
             )
             self.create_subscription(
                 JointState,
-                f"/{name}/joint_states",
+                graph.joint_states(name),
                 lambda msg, arm=name: self._on_joint_state(arm, msg),
-                STATE_QOS,
+                graph.JOINT_STATE_SUBSCRIPTION_QOS,
                 callback_group=states,
             )
         self.create_subscription(
             RankedGrasps,
-            "/handoff/ranked_grasps",
+            graph.RANKED_GRASPS,
             self._on_ranked,
-            RANKED_QOS,
+            graph.RESULT_QOS,
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
         self._service = self.create_service(
             PlanArmTrajectory,
-            "/plan_arm_trajectory",
+            graph.PLAN_ARM_TRAJECTORY,
             self._on_plan,
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
         introspect(self, self._service)
+        service = self.resolve_service_name(graph.PLAN_ARM_TRAJECTORY)
         self.get_logger().info(
-            f"serving /plan_arm_trajectory for arms {sorted(self._planner.arms)} of scene "
+            f"serving {service} for arms {sorted(self._planner.arms)} of scene "
             f"{self._scene.name!r} with {p['planner']}"
         )
 
     # ----------------------------------------------------------------- state
 
     def _on_joint_state(self, arm: str, msg: JointState) -> None:
-        q = conversions.joint_positions(msg, self._planner.arm(arm).joint_names)
-        if q is not None:
-            with self._state_lock:
+        entry = self._planner.arm(arm)
+        q = ros_conversions.joint_positions(msg, entry.joint_names)
+        fingers = entry.gripper.joint_names if entry.gripper is not None else []
+        q_fingers = ros_conversions.joint_positions(msg, fingers) if fingers else None
+        with self._state_lock:
+            if q is not None:
                 self._positions[arm] = q
+            if q_fingers is not None:
+                self._fingers[arm] = q_fingers
 
-    def _world(self) -> WorldState:
+    def _world(self, holding_object: bool = False) -> WorldState:
+        """Measured joints (home until measured) and the object, unless it is in the hand."""
         with self._state_lock:
             positions = {n: a.home.copy() for n, a in self._planner.arms.items()}
             positions.update({n: q.copy() for n, q in self._positions.items()})
+            fingers = {n: q.copy() for n, q in self._fingers.items()}
             obj = self._object
-        if obj is None:
-            return WorldState(positions)
-        return WorldState(positions, obj[0], obj[1], obj[2])
+        if obj is None or holding_object:
+            return WorldState(positions, finger_positions=fingers)
+        return WorldState(positions, obj[0], obj[1], obj[2], fingers)
 
     def _configure(self) -> None:
         """Apply the current parameter values (they may have been set since the last plan)."""
@@ -204,13 +219,10 @@ class ArmMotionPlannerNode(Node):
         self._planner.params.validate()
 
     def _base_pose(self, arm: str, X: np.ndarray, frame: str, what: str) -> np.ndarray:
-        """A pose given in frame '' / 'base' / '<arm>_base' (arm base B) or 'world', in B."""
-        if frame in ("", "base", f"{arm}_base"):
-            return X
-        if frame == "world":
-            return invert_pose(self._planner.arm(arm).X_WB) @ X
-        raise PlanningError(
-            f"{what}.header.frame_id {frame!r} is not '', 'base', '{arm}_base' or 'world'"
+        """A pose in frame `frame` (frame ids of handoff_core.scene; '' = `arm`'s base), in B."""
+        base = f"{arm}_base"
+        return self._scene.resolve_pose(
+            frame, X, base, default=base, what=f"{what}.header.frame_id"
         )
 
     # ----------------------------------------------------------------- service
@@ -223,30 +235,38 @@ class ArmMotionPlannerNode(Node):
         try:
             arm = request.arm
             self._planner.arm(arm)
-            world = self._world()
+            world = self._world(request.holding_object)
+            goal = request.goal_type
+            Request = PlanArmTrajectory.Request
             with self._plan_lock:
                 self._configure()
-                if request.goal_type == PlanArmTrajectory.Request.GOAL_JOINTS:
+                if goal == Request.GOAL_JOINTS:
                     result = self._planner.plan_to_joints(arm, request.joint_positions, world)
-                elif request.goal_type == PlanArmTrajectory.Request.GOAL_PALM_POSE:
+                elif goal in (Request.GOAL_PALM_POSE, Request.GOAL_CARTESIAN):
                     X = ros_conversions.pose_to_matrix(request.palm_pose.pose, "palm_pose")
                     X_BG = self._base_pose(arm, X, request.palm_pose.header.frame_id, "palm_pose")
-                    result = self._planner.plan_to_pose(arm, X_BG, world, request.approach_distance)
+                    if goal == Request.GOAL_PALM_POSE:
+                        d = request.approach_distance
+                        result = self._planner.plan_to_pose(arm, X_BG, world, d)
+                    else:
+                        speed = request.max_palm_speed
+                        result = self._planner.plan_cartesian(arm, X_BG, world, speed=speed)
                 else:
                     raise PlanningError(
-                        f"goal_type {request.goal_type} is not 0 (palm pose) or 1 (joints)"
+                        f"goal_type {goal} is not 0 (palm pose), 1 (joints) or 2 (cartesian)"
                     )
         except Exception as exc:
             response.planning_seconds = time.monotonic() - start
             return refuse(response, exc, log)
         response.planning_seconds = time.monotonic() - start
         response.success = result.success
+        response.rejection_code = int(result.code)
         if not result.success:
-            response.message = f"{result.reason}: {result.message}"
+            response.message = f"{result.code.name}: {result.message}"
             log.warning(f"{arm}: no plan: {response.message}")
             return response
         response.message = result.message
-        response.trajectory = conversions.trajectory_to_msg(result.trajectory)
+        response.trajectory = ros_conversions.trajectory_to_msg(result.trajectory)
         if request.execute:
             self._trajectory_pubs[arm].publish(response.trajectory)
         log.info(f"{arm}: {result.message}" + (" (published)" if request.execute else ""))
@@ -292,17 +312,32 @@ class ArmMotionPlannerNode(Node):
         except Exception as exc:  # the node must keep running
             log.error(f"[{tag}] internal error: {type(exc).__name__}: {exc}")
             return
+        report = GraspAttempts(request_id=msg.request_id, arm=arm, chosen=ranked.chosen)
+        report.header.stamp = self.get_clock().now().to_msg()
+        report.header.frame_id = f"{arm}_base"
         for attempt in ranked.attempts:
             r = attempt.result
+            rank = msg.grasps[attempt.rank - 1].rank
+            report.attempts.append(
+                GraspAttemptMsg(
+                    rank=rank,
+                    palm_pose=ros_conversions.matrix_to_pose(attempt.X_BG),
+                    success=r.success,
+                    rejection_code=int(r.code),
+                    rejection_reason="" if r.success else r.message,
+                    planning_seconds=attempt.seconds,
+                )
+            )
             if not r.success:
-                rank = msg.grasps[attempt.rank - 1].rank
-                log.info(f"[{tag}] rank {rank}: {r.reason}: {r.message}")
+                log.info(f"[{tag}] rank {rank}: {r.code.name}: {r.message}")
+        self._attempt_pubs[arm].publish(report)
         if ranked.result is None:
             log.warning(f"[{tag}] none of the {len(grasps)} grasps is feasible")
             return
         rank = msg.grasps[ranked.chosen].rank
-        self._trajectory_pubs[arm].publish(conversions.trajectory_to_msg(ranked.result.trajectory))
-        log.info(f"[{tag}] rank {rank}: {ranked.result.message}; published /{arm}/joint_trajectory")
+        publisher = self._trajectory_pubs[arm]
+        publisher.publish(ros_conversions.trajectory_to_msg(ranked.result.trajectory))
+        log.info(f"[{tag}] rank {rank}: {ranked.result.message}; published {publisher.topic_name}")
 
 
 def main(args: list[str] | None = None) -> None:

@@ -30,3 +30,10 @@ object:
 handoff:
   # Where the hander presents the object to the receiver (object frame origin, in W).
   X_WO: {position: [0.55, 0.0, 1.05], rpy: [0.0, 0.0, 0.0]}
+
+final:
+  # Where the receiver places the object (thesis §1 step 5): resting on the table on the
+  # receiver's side. z is the object frame's height for the default object (the cube,
+  # 73 mm: table top + 36.5 mm); the executive keeps xy and orientation and sets z so that
+  # the lowest point of any other object touches the table top.
+  X_WO: {position: [0.70, 0.0, 0.7365], rpy: [0.0, 0.0, 0.0]}

@@ -41,10 +41,15 @@ class ReceiverClients:
             node.create_client(EvaluateReceiverGrasps, name, callback_group=group)
             for name in services
         ]
+        # Absolute names for messages (a client's srv_name is the name as given, maybe relative).
+        self._names = {
+            client: node.resolve_service_name(name)
+            for client, name in zip(self._clients, services, strict=True)
+        }
 
     @property
     def services(self) -> list[str]:
-        return [c.srv_name for c in self._clients]
+        return [self._names[c] for c in self._clients]
 
     def evaluate_all(
         self, requests: list[EvaluateReceiverGrasps.Request], timeout: float
@@ -88,7 +93,7 @@ class ReceiverClients:
                 if not future.done():
                     client.remove_pending_request(future)
                     future.cancel()
-            names = sorted({c.srv_name for _, c in late})
+            names = sorted({self._names[c] for _, c in late})
             raise ReceiverUnavailableError(
                 f"{len(late)} of {len(requests)} receiver evaluations got no answer within "
                 f"{timeout:.1f} s from {', '.join(names)} (service stopped or too slow)"
@@ -96,6 +101,8 @@ class ReceiverClients:
         answers = []
         for i, client, future in pending:
             if future.exception() is not None:
-                raise ReceiverUnavailableError(f"{client.srv_name} failed: {future.exception()}")
-            answers.append(ReceiverAnswer(i, client.srv_name, future.result()))
+                raise ReceiverUnavailableError(
+                    f"{self._names[client]} failed: {future.exception()}"
+                )
+            answers.append(ReceiverAnswer(i, self._names[client], future.result()))
         return answers

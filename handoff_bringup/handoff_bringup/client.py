@@ -6,7 +6,8 @@ states, execution results) with its arrival order, and calls services with a tim
 while a call is pending it polls the bring-up's supervisor, so a server that dies ends
 the call at once with the supervisor's report instead of a silent wait. Its service
 clients publish introspection events (``<service>/_service_event``, request and
-response contents), which the recorder writes to the bag.
+response contents), which the recorder writes to the bag. The node runs in the graph's
+namespace, so the relative names of handoff_ros.graph resolve as the nodes' do.
 """
 
 from __future__ import annotations
@@ -21,16 +22,14 @@ from typing import Any
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from handoff_bringup.bringup import Graph
+from handoff_bringup.lifecycle import Graph
 from handoff_msgs.msg import ExecutionResult
+from handoff_ros import graph as names
 from handoff_ros.runtime import introspect
-
-RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
 class CallError(RuntimeError):
@@ -69,20 +68,29 @@ class Inbox:
 
 
 class GraphClient:
-    """Service clients and topic inboxes of one arm, on a node spun in the background."""
+    """Service clients and topic inboxes of one arm, on a node spun in the background.
 
-    def __init__(self, arm: str = "hander", name: str = "handoff_demo") -> None:
+    `namespace`: the graph's namespace ('' for none); relative service and topic names
+    resolve in it.
+    """
+
+    def __init__(
+        self, arm: str = "hander", name: str = "handoff_demo", namespace: str = ""
+    ) -> None:
         self.arm = arm
         self.context = Context()
         rclpy.init(context=self.context)
-        self.node = rclpy.create_node(name, context=self.context)
+        self.node = rclpy.create_node(
+            name, namespace=names.join_namespace(namespace) or None, context=self.context
+        )
         self._lock = threading.Lock()
         self._counter = itertools.count(1)
-        self.trajectories = self._inbox(JointTrajectory, f"/{arm}/joint_trajectory", RELIABLE)
-        self.results = self._inbox(ExecutionResult, f"/{arm}/execution_result", RELIABLE)
-        self.states = self._inbox(JointState, f"/{arm}/joint_states", STATE_QOS, keep=50)
+        command, state = names.COMMAND_QOS, names.JOINT_STATE_SUBSCRIPTION_QOS
+        self.trajectories = self._inbox(JointTrajectory, names.joint_trajectory(arm), command)
+        self.results = self._inbox(ExecutionResult, names.execution_result(arm), command)
+        self.states = self._inbox(JointState, names.joint_states(arm), state, keep=50)
         self.trajectory_publisher = self.node.create_publisher(
-            JointTrajectory, f"/{arm}/joint_trajectory", RELIABLE
+            JointTrajectory, names.joint_trajectory(arm), command
         )
         self._clients: dict[str, Any] = {}
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -122,7 +130,10 @@ class GraphClient:
         return max(last, default=0)
 
     def client(self, srv_type: type, name: str) -> Any:
-        """A client of service `name` (one per name), with introspection of its contents."""
+        """A client of service `name` (one per name), with introspection of its contents.
+
+        A relative `name` resolves in the client's namespace.
+        """
         if name not in self._clients:
             client = self.node.create_client(srv_type, name)
             introspect(self.node, client)
@@ -144,6 +155,7 @@ class GraphClient:
         other nodes that die meanwhile are reported in the error too.
         """
         client = self.client(srv_type, name)
+        name = self.node.resolve_service_name(name)
         deadline = time.monotonic() + timeout
         while not client.service_is_ready():
             if time.monotonic() >= deadline:

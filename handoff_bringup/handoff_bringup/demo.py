@@ -1,6 +1,7 @@
 """``demo``: the recorded end-to-end pipeline, from an object on the table to a lifted grasp.
 
-1. Bring the graph up (``handoff_bringup.bringup``), recording everything to a bag.
+1. Bring the graph up (``handoff_bringup.lifecycle``), recording everything to a bag;
+   with ``--namespace NS`` the graph and the demo's client run under NS.
 2. ``/reset_scene``: arms at home, the object resting on the table (scene's xy and yaw).
 3. ``/plan_handoff`` with ``evaluate_pairs=true`` (all of Algorithm 1) for the object at
    its resting pose X_BO in the hander's base frame (frame ``hander_base``).
@@ -10,12 +11,12 @@
    which rank was chosen by the palm pose at the trajectory's end, FK(q_T) = X_BO X_OG.
 5. jaco_sim_driver executes it; the demo waits for its ``/hander/execution_result``.
 6. ``/hander/gripper_command`` CLOSE: the fingers close until they stall on the object.
-7. Lift: a straight vertical palm motion of ``--lift`` m from the measured joint state
-   (IK-interpolated and time-parameterized with handoff_core.motion, at
-   ``--lift-speed-scale`` of the joint limits), published on ``/hander/joint_trajectory``
-   (arm_motion_planner treats the object as an obstacle and has no attached-object
-   mode, so it cannot plan a motion with the object in the hand); its execution result
-   must report finger contacts at the end.
+7. Lift: ``/plan_arm_trajectory`` GOAL_CARTESIAN with ``execute``: arm_motion_planner
+   plans a straight vertical palm motion of ``--lift`` m from the measured joint state
+   with the motion stack (`MotionPlanner.plan_cartesian`: Cartesian path, TOPP-RA at a
+   mean palm speed of at most ``lift_speed``, dense check; ``holding_object``: the
+   object in the hand is no obstacle) and publishes it on ``/hander/joint_trajectory``;
+   its execution result must report finger contacts at the end.
 8. Print the table of the ranked pairs and the bag's path; stop the graph.
 
 Exit status: 0 when every step succeeded, 1 when the pipeline failed (the reason is on
@@ -27,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import signal
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -36,29 +36,22 @@ from pathlib import Path
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 
-from arm_motion_planner.conversions import trajectory_to_msg
-from handoff_bringup.bringup import (
-    HANDER,
-    MOTION,
-    SIM,
-    BringupError,
-    Graph,
-    add_graph_arguments,
-    graph_options,
-)
+from handoff_bringup.bringup import add_graph_arguments, graph_options
 from handoff_bringup.client import CallError, GraphClient, Received
+from handoff_bringup.errors import BringupError
+from handoff_bringup.lifecycle import Graph
 from handoff_core.arm import load_arm
 from handoff_core.errors import HandoffError
 from handoff_core.gripper import load_gripper
-from handoff_core.motion.approach import cartesian_path
-from handoff_core.motion.timing import time_parameterize
 from handoff_core.objects import KNOWN_OBJECT_IDS, GraspObject, load_object
-from handoff_core.robot_description import load_arm_description
-from handoff_core.scene import DEFAULT_SCENE, Scene, load_scene
+from handoff_core.scene import DEFAULT_SCENE, WORLD_FRAME, Scene, load_scene
 from handoff_core.transforms import invert_pose, make_pose, matrix_to_quat
 from handoff_msgs.msg import ObjectDescription
-from handoff_msgs.srv import GripperCommand, PlanHandoff, ResetScene
+from handoff_msgs.srv import GripperCommand, PlanArmTrajectory, PlanHandoff, ResetScene
+from handoff_ros import graph as names
 from handoff_ros.conversions import pose_to_matrix
+from handoff_ros.graph import HANDER, MOTION, SIM
+from handoff_ros.signals import StopSignal
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 POSITION_TOLERANCE = 0.005  # m: a trajectory ends at a grasp when its palm is this close
@@ -119,7 +112,7 @@ class DemoParams:
     motion_timeout: float = 120.0
     execution_timeout: float = 120.0
     lift: float = 0.10
-    lift_speed_scale: float = 0.2
+    lift_speed: float = 0.05
 
 
 # --------------------------------------------------------------------------- requests
@@ -188,6 +181,7 @@ class Pipeline:
         self.params = params
         self.scene = load_scene(params.scene)
         self.arm = "hander"
+        self.base_frame = f"{self.arm}_base"
         self.X_WB = self.scene.arm(self.arm).X_WB
         nodes = set(graph.options.nodes)
         self.executes = MOTION in nodes and SIM in nodes
@@ -205,7 +199,7 @@ class Pipeline:
         except HandoffError as exc:
             obj, local_error = None, str(exc)
         X_WO = resting_pose(self.scene, obj)
-        X_BO = invert_pose(self.X_WB) @ X_WO
+        X_BO = self.scene.resolve_pose(WORLD_FRAME, X_WO, self.base_frame)
         self._wait_recorded()
         try:
             if self.executes and obj is not None:
@@ -225,33 +219,37 @@ class Pipeline:
 
     def _wait_recorded(self) -> None:
         """Make the clients' service events known to the recorder before using them."""
-        topics = ["/plan_handoff/_service_event"]
-        self.client.client(PlanHandoff, "/plan_handoff")
+        services = [(PlanHandoff, names.PLAN_HANDOFF)]
         if self.executes:
-            self.client.client(ResetScene, "/reset_scene")
-            self.client.client(GripperCommand, f"/{self.arm}/gripper_command")
-            topics += ["/reset_scene/_service_event", f"/{self.arm}/gripper_command/_service_event"]
-        self.graph.wait_recorded(topics)
+            services += [
+                (ResetScene, names.RESET_SCENE),
+                (GripperCommand, names.gripper_command(self.arm)),
+                (PlanArmTrajectory, names.PLAN_ARM_TRAJECTORY),
+            ]
+        for srv_type, name in services:
+            self.client.client(srv_type, name)
+        self.graph.wait_recorded([names.service_event(name) for _, name in services])
 
     def _reset(self, spec: str, X_WO: np.ndarray, report: PipelineReport) -> None:
-        self.progress(f"/reset_scene: arms home, {spec} on the table")
-        request = ResetScene.Request(object=object_description(spec, X_WO, "world"))
+        self.progress(f"{self.graph.name(names.RESET_SCENE)}: arms home, {spec} on the table")
+        request = ResetScene.Request(object=object_description(spec, X_WO, WORLD_FRAME))
         response = self.client.call(
-            ResetScene, "/reset_scene", request, 60.0, self.graph, server=SIM
+            ResetScene, names.RESET_SCENE, request, 60.0, self.graph, server=SIM
         )
         report.steps.append(Step("reset", response.success, response.message))
         if not response.success:
-            raise CallError(f"/reset_scene refused: {response.message}")
+            raise CallError(f"{self.graph.name(names.RESET_SCENE)} refused: {response.message}")
 
     def _plan(
         self, spec: str, X_BO: np.ndarray, report: PipelineReport
     ) -> PlanHandoff.Response | None:
-        request = plan_request(self.params, object_description(spec, X_BO, f"{self.arm}_base"))
-        self.progress(f"/plan_handoff: Algorithm 1 for {spec} (hander and receiver grasps)")
+        request = plan_request(self.params, object_description(spec, X_BO, self.base_frame))
+        service = self.graph.name(names.PLAN_HANDOFF)
+        self.progress(f"{service}: Algorithm 1 for {spec} (hander and receiver grasps)")
         self._mark = self.client.mark()
         response = self.client.call(
             PlanHandoff,
-            "/plan_handoff",
+            names.PLAN_HANDOFF,
             request,
             self.params.plan_timeout,
             self.graph,
@@ -315,7 +313,8 @@ class Pipeline:
         traj = client.wait_for(
             first_trajectory,
             p.motion_timeout,
-            f"trajectory on /{self.arm}/joint_trajectory (did arm_motion_planner find none "
+            f"trajectory on {self.graph.name(names.joint_trajectory(self.arm))} (did "
+            "arm_motion_planner find none "
             "of the ranked grasps feasible? see its log)",
             self.graph,
             (MOTION,),
@@ -334,7 +333,7 @@ class Pipeline:
         self.progress("closing the gripper")
         close = client.call(
             GripperCommand,
-            f"/{self.arm}/gripper_command",
+            names.gripper_command(self.arm),
             GripperCommand.Request(arm=self.arm, command=GripperCommand.Request.CLOSE),
             p.execution_timeout,
             self.graph,
@@ -348,27 +347,36 @@ class Pipeline:
         self._lift(report)
 
     def _lift(self, report: PipelineReport) -> None:
+        """Straight up by `lift` [m]: arm_motion_planner's Cartesian move, executed."""
         state = self.client.states.last()
         if state is None:
             report.steps.append(Step("lift", False, f"no /{self.arm}/joint_states received"))
             return
-        arm = self.kinematics
+        p = self.params
         q0 = self._joint_order(state.msg.name, state.msg.position)
-        X_BG = arm.fk(q0)
-        X_up = X_BG.copy()
-        X_up[:3, 3] += self.params.lift * (invert_pose(self.X_WB)[:3, :3] @ [0.0, 0.0, 1.0])
-        path = cartesian_path(arm, q0, X_up)
-        if not path.success:
-            report.steps.append(Step("lift", False, f"no straight lift: {path.reason}"))
-            return
-        desc = load_arm_description(self.scene.arm(self.arm).robot)
-        s = self.params.lift_speed_scale
-        traj = time_parameterize(
-            path.q, arm.joint_names, desc.velocity_limits * s, desc.acceleration_limits * s
+        X_BU = self.kinematics.fk(q0)  # U: the palm frame raised by the lift
+        X_BU[:3, 3] += p.lift * (invert_pose(self.X_WB)[:3, :3] @ [0.0, 0.0, 1.0])
+        request = PlanArmTrajectory.Request(
+            arm=self.arm,
+            goal_type=PlanArmTrajectory.Request.GOAL_CARTESIAN,
+            execute=True,
+            holding_object=True,
+            max_palm_speed=p.lift_speed,
         )
-        self.progress(f"lifting by {self.params.lift:.2f} m")
+        _set_pose(request.palm_pose, X_BU, self.base_frame)
+        self.progress(f"lifting by {p.lift:.2f} m")
         mark = self.client.mark()
-        self.client.trajectory_publisher.publish(trajectory_to_msg(traj))
+        response = self.client.call(
+            PlanArmTrajectory,
+            names.PLAN_ARM_TRAJECTORY,
+            request,
+            p.motion_timeout,
+            self.graph,
+            server=MOTION,
+        )
+        if not response.success:
+            report.steps.append(Step("lift", False, f"no lift motion: {response.message}"))
+            return
         report.steps.append(self._execution(mark, "lift", in_hand=True))
 
 
@@ -447,7 +455,7 @@ def run(args: argparse.Namespace) -> PipelineReport:
         lift=args.lift,
     )
     options = graph_options(args, sys.stderr if args.verbose else None)
-    client = GraphClient()
+    client = GraphClient(namespace=options.namespace)
     try:
         graph = Graph(options, node=client.node)
         try:
@@ -474,22 +482,19 @@ def say(text: str) -> None:
     print(f"demo: {text}", file=sys.stderr, flush=True)
 
 
-def _interrupt(_signum: int, _frame: object) -> None:
-    raise KeyboardInterrupt
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (see the module docstring)."""
     args = build_parser().parse_args(argv)
-    signal.signal(signal.SIGTERM, _interrupt)  # stop the graph in order, as on Ctrl-C
-    try:
-        report = run(args)
-    except (BringupError, HandoffError) as exc:
-        say(f"error: {exc}")
-        return EXIT_FAILED
-    except KeyboardInterrupt:
-        say("the graph was stopped")
-        return EXIT_INTERRUPTED
+    # SIGINT and SIGTERM interrupt the pipeline; run() then stops the graph in order.
+    with StopSignal(interrupt=True):
+        try:
+            report = run(args)
+        except (BringupError, HandoffError) as exc:
+            say(f"error: {exc}")
+            return EXIT_FAILED
+        except KeyboardInterrupt:
+            say("the graph was stopped")
+            return EXIT_INTERRUPTED
     print(format_table(report))
     print(format_steps(report))
     if report.bag_path is not None:

@@ -7,8 +7,12 @@ with its receive time (log time) and send time (publish time) through
 :class:`handoff_core.bag.writer.BagWriter`. Service introspection events
 (``<service>/_service_event``) are topics like any other.
 
-On SIGINT or SIGTERM it takes what has already arrived, closes the bag (summary,
-footer, final ``metadata.yaml``) and logs the bag path and message counts.
+Message definitions are looked up under the ``AMENT_PREFIX_PATH`` prefixes (then the
+virtualenv). Relative names in ``topics`` resolve in the node's namespace.
+
+On SIGINT or SIGTERM (handoff_ros.signals.StopSignal) it takes what has already arrived,
+closes the bag (summary, footer, final ``metadata.yaml``) and logs the bag path and
+message counts.
 
 Run: ``ros2 run handoff_bringup recorder --ros-args -p output_dir:=bags`` or
 ``python -m handoff_bringup.recorder``.
@@ -40,10 +44,12 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 
 from handoff_core.bag.writer import BagError, BagSummary, BagWriter, qos_profile
+from handoff_ros.ament import ament_prefixes, ros_distro
+from handoff_ros.graph import RECORDER_NODE_NAME
 from handoff_ros.parameters import declared_value
-from handoff_ros.runtime import stop_on_signals
+from handoff_ros.signals import StopSignal
 
-NODE_NAME = "handoff_recorder"
+NODE_NAME = RECORDER_NODE_NAME
 SUBSCRIPTION_DEPTH = 1000
 
 
@@ -149,12 +155,17 @@ class Recorder(Node):
         compression = _describe(
             self, "compression", "zstd", "MCAP chunk compression: zstd, lz4 or none."
         )
-        self.topics = {self._absolute(t) for t in (topics or []) if t}
+        self.topics = {self.resolve_topic_name(t) for t in (topics or []) if t}
         self.topic_regex = re.compile(topic_regex) if topic_regex else None
         name = bag_name or datetime.now().strftime("handoff_%Y_%m_%d-%H_%M_%S")
         self.bag_path = Path(output_dir) / name
         self.writer = BagWriter(
-            self.bag_path, chunk_size=chunk_size, flush_period=flush_period, compression=compression
+            self.bag_path,
+            chunk_size=chunk_size,
+            flush_period=flush_period,
+            compression=compression,
+            prefixes=ament_prefixes(),
+            ros_distro=ros_distro(),
         )
         self.received = 0
         self._recorded: dict[str, Any] = {}
@@ -163,9 +174,6 @@ class Recorder(Node):
         self.get_logger().info(f"Recording to {self.bag_path}")
         self._timer = self.create_timer(self.discovery_period, self.discover)
         self.discover()
-
-    def _absolute(self, topic: str) -> str:
-        return topic if topic.startswith("/") else "/" + topic
 
     def wanted(self, topic: str) -> bool:
         """True if ``topic`` is selected by ``topics`` / ``topic_regex`` (all when both empty)."""
@@ -252,24 +260,24 @@ class Recorder(Node):
 def main(args: list[str] | None = None) -> int:
     """Run the recorder until SIGINT/SIGTERM; return the process exit code."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = stop_on_signals()
-    try:
-        node = Recorder()
-    except (BagError, re.error) as exc:
-        rclpy.logging.get_logger(NODE_NAME).error(f"Cannot record: {exc}")
-        rclpy.try_shutdown()
-        return 1
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-        node.drain(executor)
-    finally:
-        node.close()
-        executor.remove_node(node)
-        node.destroy_node()
-        rclpy.try_shutdown()
+    with StopSignal() as stop:
+        try:
+            node = Recorder()
+        except (BagError, re.error) as exc:
+            rclpy.logging.get_logger(NODE_NAME).error(f"Cannot record: {exc}")
+            rclpy.try_shutdown()
+            return 1
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        try:
+            while not stop.is_set() and rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+            node.drain(executor)
+        finally:
+            node.close()
+            executor.remove_node(node)
+            node.destroy_node()
+            rclpy.try_shutdown()
     return 0
 
 

@@ -27,7 +27,7 @@ from handoff_bringup.recorder import message_class
 from handoff_core.bag.reader import BagMessage, BagTopic, read_bag, read_topics
 from handoff_core.bag.writer import BagError
 from handoff_ros.parameters import declared_value
-from handoff_ros.runtime import stop_on_signals
+from handoff_ros.signals import StopSignal
 
 NODE_NAME = "handoff_replay"
 MAX_DEPTH = 10_000
@@ -153,23 +153,23 @@ class Replay(Node):
 def main(args: list[str] | None = None) -> int:
     """Replay the bag once; return the process exit code."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = stop_on_signals()
     logger = rclpy.logging.get_logger(NODE_NAME)
-    try:
-        node = Replay()
-    except (BagError, ValueError) as exc:
-        logger.error(f"Cannot replay: {exc}")
-        rclpy.try_shutdown()
-        return 1
-    try:
-        node.wait_for_matches(stop)
-        total = node.play(stop)
-        counts = ", ".join(f"{t}: {n}" for t, n in sorted(node.published.items()))
-        node.get_logger().info(f"Published {total} messages ({counts or 'none'})")
-        stop.wait(node.linger)
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    with StopSignal() as stop:
+        try:
+            node = Replay()
+        except (BagError, ValueError) as exc:
+            logger.error(f"Cannot replay: {exc}")
+            rclpy.try_shutdown()
+            return 1
+        try:
+            node.wait_for_matches(stop.event)
+            total = node.play(stop.event)
+            counts = ", ".join(f"{t}: {n}" for t, n in sorted(node.published.items()))
+            node.get_logger().info(f"Published {total} messages ({counts or 'none'})")
+            stop.wait(node.linger)
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
     return 0
 
 

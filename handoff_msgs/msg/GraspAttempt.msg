@@ -4,4 +4,4 @@ geometry_msgs/Pose palm_pose    # X_BG in the arm's base frame
 bool success
 uint8 rejection_code            # handoff_msgs/RejectionCode; NONE on success
 string rejection_reason         # text for people
-float64 planning_seconds
+float64 planning_seconds        # wall time of this attempt [s] (IK, OMPL, timing, checks)

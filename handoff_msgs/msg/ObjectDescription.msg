@@ -10,6 +10,10 @@ string mesh_path
 float64 mesh_scale          # metres per mesh unit (0 means 1.0)
 shape_msgs/Mesh mesh
 
-# Pose of the object frame O in the frame named by pose.header.frame_id (X_BO: the
-# hander arm's base frame B when the frame is empty).
+# Pose of the object frame O in the frame F named by pose.header.frame_id (X_FO).
+# Frame ids, the same for every pose of the graph (handoff_core.scene):
+#   "world"                      the scene's world frame W
+#   "<arm>" or "<arm>_base"      the base frame B of that scene arm ("hander", "hander_base")
+#   ""                           the hander arm's base frame (X_BO)
+# Any other frame id is refused with the list of accepted ones.
 geometry_msgs/PoseStamped pose

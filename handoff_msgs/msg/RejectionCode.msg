@@ -17,5 +17,7 @@ uint8 APPROACH_COLLISION=13     # the straight approach collides
 uint8 PLANNING_TIMEOUT=14       # OMPL found no path in its time
 uint8 TIMING=15                 # time parameterization failed
 uint8 TRAJECTORY_COLLISION=16   # the dense check of the timed trajectory failed
+uint8 CARTESIAN_IK=17           # a straight palm motion (lift, retreat) has no continuous IK
+uint8 INVALID_GOAL=18           # the goal itself is unusable (not a rigid pose, bad joints)
 
 uint8 value

@@ -6,9 +6,9 @@ for each of the `top` best ranked grasps, the hander's gripper (namespace
 "hander/rank_<k>") and the best receiving gripper of that pair ("receiver/rank_<k>"),
 one CUBE or CYLINDER per gripper primitive, in two colours (handoff_core.markers).
 
-Frame: the frame of the request's object pose; an empty one (or "base") is the hander
-arm's base frame "<hander_arm>_base" (e.g. "hander_base"), where the object sits at
-X_BO. The grasp poses of RankedGrasps are X_OG (in the object frame O); a marker is
+Frame: the frame of the request's object pose, spelt "world" or "<arm>_base"; an empty
+one is the hander arm's base frame "<hander_arm>_base" (e.g. "hander_base"), where the
+object sits at X_BO. The grasp poses of RankedGrasps are X_OG (in the object frame O); a marker is
 placed at X_FO X_OG X_GS.
 """
 
@@ -29,6 +29,7 @@ from handoff_core.markers import MeshMarker, PlacedGripper, Rgba, ShapeMarker, f
 from handoff_core.markers import plan_markers as core_plan_markers
 from handoff_core.objects import GraspObject
 from handoff_core.paths import config_path
+from handoff_core.scene import canonical_frame
 from handoff_msgs.msg import GraspCandidate, RankedGrasps
 from handoff_ros.conversions import matrix_to_pose, object_from_msg, pose_to_matrix
 
@@ -50,11 +51,12 @@ def gripper_by_name(name: str) -> GripperModel:
 
 
 def frame_of(result: RankedGrasps) -> str:
-    """The markers' frame: the object pose's frame, '' and 'base' meaning '<arm>_base'."""
-    frame = result.object.pose.header.frame_id
-    if frame in ("", "base"):
-        return f"{result.hander_arm or 'hander'}_base"
-    return frame
+    """The markers' frame: the object pose's, spelt 'world' or '<arm>_base' ('' the hander's).
+
+    Frame ids follow handoff_core.scene's convention (canonical_frame).
+    """
+    default = f"{result.hander_arm or 'hander'}_base"
+    return canonical_frame(result.object.pose.header.frame_id, default)
 
 
 def _color(c: Rgba) -> ColorRGBA:

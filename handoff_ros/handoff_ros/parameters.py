@@ -1,7 +1,15 @@
-"""Declare a node's parameters from one table of (name, default, description, range)."""
+"""Declare a node's parameters from one table of (name, default, description, range).
+
+The grasp planners' tunables take their ranges from `handoff_core.params.RANGES`
+(`search_specs`, `weight_specs`), so a value a node accepts is one the core accepts;
+`ros_name` maps a core field onto the node's parameter name (n_iterations ->
+n_hander / n_receiver, k -> k_hander / k_receiver) and `in_ros_names` names a
+refused field in the node's terms.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -13,6 +21,10 @@ from rcl_interfaces.msg import (
 )
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
+
+from handoff_core.errors import PlanningError
+from handoff_core.heuristics import HeuristicWeights
+from handoff_core.params import RANGES, ParameterError, SearchParams
 
 
 @dataclass(frozen=True)
@@ -50,6 +62,12 @@ def values(node: Node, specs: list[ParameterSpec]) -> dict[str, Any]:
     return {spec.name: node.get_parameter(spec.name).value for spec in specs}
 
 
+def declared_values(node: Node, specs: list[ParameterSpec]) -> dict[str, Any]:
+    """`declare` the parameters, then their `values` (a node's first lines)."""
+    declare(node, specs)
+    return values(node, specs)
+
+
 def accept_all(_params: list) -> SetParametersResult:
     """A set-parameters callback that accepts (ranges are enforced by the descriptors)."""
     return SetParametersResult(successful=True)
@@ -66,3 +84,72 @@ def declared_value(
         return node.get_parameter(name).value
     except ParameterUninitializedException:
         return None
+
+
+SEARCH_DESCRIPTIONS = {
+    "n_iterations": "Annealing iterations, {n}.",
+    "k": "Grasps kept and re-ranked by the GWS, {k}.",
+    "n_chains": "Annealing chains evaluated as one batch.",
+    "seed": "Seed of the annealer (same seed, same plan).",
+    "vertex_k": "Nearest vertices summed in c_v (eq 3.4).",
+    "ik_check_interval": "Iterations between IK checks (§3.2.2).",
+    "gws_mu": "Coulomb friction coefficient of the GWS cones.",
+    "gws_cone_edges": "Edges approximating each friction cone.",
+}
+"""Description of each core search tunable a node declares ({n}, {k}: the role's symbols)."""
+ROLE_SYMBOLS = {"hander": ("n_h", "K_h"), "receiver": ("n_r", "K_r")}
+WEIGHT_DESCRIPTIONS = {
+    "k_d": "c_d, contact distance (eq 3.1) [1/m]",
+    "k_a": "c_a, normal angle (eq 3.1) [1/rad]",
+    "k_c": "c_v, vertex proximity (eq 3.1) [1/m]",
+    "k_o": "c_o, opposing surfaces (eq 3.1) [1/rad]",
+    "k_dg": "c_dg, gripper distance (eq 3.7) [1/m]",
+    "k_ag": "c_ag, gripper angle (eq 3.8) [1/rad]",
+}
+WEIGHT_RANGE = (0.0, 1e6)
+"""Declared range of the heuristic weights (the core requires finite values >= 0)."""
+
+
+def ros_name(field: str, role: str) -> str:
+    """The node parameter of core field `field` for `role` ("hander" or "receiver")."""
+    return {"n_iterations": f"n_{role}", "k": f"k_{role}"}.get(field, field)
+
+
+def search_specs(defaults: SearchParams, role: str, fields: Sequence[str]) -> list[ParameterSpec]:
+    """ParameterSpecs of the core search `fields`, with the core defaults and `RANGES`."""
+    n, k = ROLE_SYMBOLS[role]
+    return [
+        ParameterSpec(
+            ros_name(f, role),
+            getattr(defaults, f),
+            SEARCH_DESCRIPTIONS[f].format(n=n, k=k),
+            *RANGES[f],
+        )
+        for f in fields
+    ]
+
+
+def weight_specs(names: Sequence[str]) -> list[ParameterSpec]:
+    """ParameterSpecs of the heuristic weights `names` (HeuristicWeights fields)."""
+    defaults = HeuristicWeights()
+    return [
+        ParameterSpec(
+            name, getattr(defaults, name), f"Weight of {WEIGHT_DESCRIPTIONS[name]}.", *WEIGHT_RANGE
+        )
+        for name in names
+    ]
+
+
+def search_values(p: Mapping[str, Any], role: str, fields: Sequence[str]) -> dict[str, Any]:
+    """Core keyword arguments {field: value} of the declared parameters `p` of `role`."""
+    return {f: p[ros_name(f, role)] for f in fields}
+
+
+def weights_from(p: Mapping[str, Any], names: Sequence[str]) -> HeuristicWeights:
+    """HeuristicWeights of the declared weight parameters `names` (others default)."""
+    return HeuristicWeights(**{name: p[name] for name in names})
+
+
+def in_ros_names(exc: ParameterError, role: str) -> PlanningError:
+    """The refusal `exc` naming the node's parameter (or request field) too."""
+    return PlanningError(f"parameter {ros_name(exc.name, role)}: {exc}")

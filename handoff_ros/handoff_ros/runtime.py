@@ -1,18 +1,21 @@
-"""Running a node process: init, spin until Ctrl-C or shutdown, clean up."""
+"""Running a node process: init, spin until SIGINT / SIGTERM or shutdown, clean up."""
 
 from __future__ import annotations
 
-import signal
-import threading
 from collections.abc import Callable
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.service_introspection import ServiceIntrospectionState
+from rclpy.signals import SignalHandlerOptions
 
 from handoff_core.errors import HandoffError
+from handoff_ros.graph import SERVICE_EVENT_QOS
+from handoff_ros.signals import StopSignal
+
+SPIN_PERIOD = 0.1
+"""Seconds between checks for a stop signal while spinning."""
 
 
 def spin_node(
@@ -20,25 +23,28 @@ def spin_node(
 ) -> None:
     """Create the node with `factory` and spin it on a multi-threaded executor.
 
-    Ctrl-C (SIGINT) and an external shutdown end the spin quietly; the node's
-    optional `shutdown()` method runs before it is destroyed.
+    SIGINT and SIGTERM (:class:`handoff_ros.signals.StopSignal`) and an external
+    shutdown end the spin quietly. The context is shut down first, so that long
+    callbacks watching ``rclpy.ok()`` give up; then the node's optional `shutdown()`
+    method runs and the node is destroyed.
     """
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
-    try:
-        node = factory()
-        executor = MultiThreadedExecutor(num_threads=num_threads)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            if hasattr(node, "shutdown"):
-                node.shutdown()
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    with StopSignal() as stop:
+        try:
+            node = factory()
+            executor = MultiThreadedExecutor(num_threads=num_threads)
+            executor.add_node(node)
+            while not stop.is_set() and rclpy.ok():
+                executor.spin_once(timeout_sec=SPIN_PERIOD)
+        except ExternalShutdownException:
+            pass
+        finally:
+            rclpy.try_shutdown()
+            if node is not None:
+                if hasattr(node, "shutdown"):
+                    node.shutdown()
+                node.destroy_node()
 
 
 def refuse(response, exc: BaseException, logger, tag: str = "", expected: tuple = ()):
@@ -59,27 +65,8 @@ def refuse(response, exc: BaseException, logger, tag: str = "", expected: tuple 
     return response
 
 
-EVENT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-
-
 def introspect(node: Node, service_or_client) -> None:
     """Publish request and response contents on `<service>/_service_event` (for the recorder)."""
     service_or_client.configure_introspection(
-        node.get_clock(), EVENT_QOS, ServiceIntrospectionState.CONTENTS
+        node.get_clock(), SERVICE_EVENT_QOS, ServiceIntrospectionState.CONTENTS
     )
-
-
-def stop_on_signals() -> threading.Event:
-    """An event set by SIGINT or SIGTERM, for nodes that finish their work before exiting.
-
-    Use with `rclpy.init(signal_handler_options=SignalHandlerOptions.NO)` so that rclpy
-    does not shut the context down before the node has closed its files.
-    """
-    stop = threading.Event()
-
-    def request_stop(_signum: int, _frame: object) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGINT, request_stop)
-    signal.signal(signal.SIGTERM, request_stop)
-    return stop

@@ -1,7 +1,8 @@
 """jaco_sim_driver: the JACO + KG-3 arms of the scene simulated in PyBullet, as ROS 2 devices.
 
 One node drives one or both arms of the scene (parameter `arms`), each under its own
-namespace /<arm>:
+sub-namespace <arm>. Names are relative (handoff_ros.graph), shown here as in the default
+graph; under a namespace (``--ros-args -r __ns:=/<ns>``) they are /<ns>/<arm>/...:
 
 - subscribes /<arm>/joint_trajectory (trajectory_msgs/JointTrajectory): executed with
   the arm's position motors; refused (nothing executed) with the reason when it names
@@ -21,7 +22,6 @@ from __future__ import annotations
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
@@ -33,11 +33,9 @@ from handoff_core.sim.gripper import GripperParams
 from handoff_core.sim.world import SimParams
 from handoff_msgs.msg import ExecutionResult
 from handoff_msgs.srv import GripperCommand, ResetScene
+from handoff_ros import conversions, graph
 from handoff_ros.parameters import ParameterSpec, declare, values
 from handoff_ros.runtime import spin_node
-from jaco_sim_driver import conversions
-
-RELIABLE = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE)
 
 PARAMETERS = [
     ParameterSpec("scene", "scenes/handoff.yaml", "Scene file (relative to the config dir)."),
@@ -82,11 +80,14 @@ class JacoSimDriverNode(Node):
         self._gripper_wait = p["gripper_timeout"] + 5.0
         obj = load_object(p["object"] or self._scene.object_spec)
         self._results = {
-            arm: self.create_publisher(ExecutionResult, f"/{arm}/execution_result", RELIABLE)
+            arm: self.create_publisher(
+                ExecutionResult, graph.execution_result(arm), graph.COMMAND_QOS
+            )
             for arm in arms
         }
         self._states = {
-            arm: self.create_publisher(JointState, f"/{arm}/joint_states", 10) for arm in arms
+            arm: self.create_publisher(JointState, graph.joint_states(arm), graph.JOINT_STATE_QOS)
+            for arm in arms
         }
         self._driver = SimDriver(
             self._scene, arms, params, obj=obj, real_time=p["real_time"], on_event=self._on_event
@@ -95,20 +96,20 @@ class JacoSimDriverNode(Node):
         for arm in arms:
             self.create_subscription(
                 JointTrajectory,
-                f"/{arm}/joint_trajectory",
+                graph.joint_trajectory(arm),
                 lambda msg, arm=arm: self._on_trajectory(arm, msg),
-                RELIABLE,
+                graph.COMMAND_QOS,
                 callback_group=MutuallyExclusiveCallbackGroup(),
             )
             self.create_service(
                 GripperCommand,
-                f"/{arm}/gripper_command",
+                graph.gripper_command(arm),
                 lambda req, res, arm=arm: self._on_gripper(arm, req, res),
                 callback_group=MutuallyExclusiveCallbackGroup(),
             )
         self.create_service(
             ResetScene,
-            "/reset_scene",
+            graph.RESET_SCENE,
             self._on_reset,
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
@@ -164,7 +165,8 @@ class JacoSimDriverNode(Node):
     ) -> GripperCommand.Response:
         if request.arm and request.arm != arm:
             response.success = False
-            response.message = f"request for arm {request.arm!r} sent to /{arm}/gripper_command"
+            service = self.resolve_service_name(graph.gripper_command(arm))
+            response.message = f"request for arm {request.arm!r} sent to {service}"
             return response
         if request.command not in (GripperCommand.Request.OPEN, GripperCommand.Request.CLOSE):
             response.success = False

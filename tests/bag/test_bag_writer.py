@@ -28,8 +28,8 @@ from handoff_core.bag.message_definitions import (
     DELIMITER_LINE,
     MessageDefinitionError,
     MessageDefinitionResolver,
-    ament_prefixes,
     message_definition,
+    search_prefixes,
 )
 from handoff_core.bag.reader import MAGIC, decode_bag, deserialize_cdr, read_bag, read_topics
 from handoff_core.bag.writer import (
@@ -39,6 +39,7 @@ from handoff_core.bag.writer import (
     qos_profile,
     qos_profiles_to_yaml,
 )
+from handoff_ros.ament import ament_prefixes
 
 REPO = Path(__file__).resolve().parents[2]
 T0 = 1_700_000_000_000_000_000
@@ -455,7 +456,7 @@ def _fake_prefix(root: Path) -> Path:
 
 def test_fake_package_header_shorthand_bounds_and_prefix_order(tmp_path: Path) -> None:
     prefix = _fake_prefix(tmp_path / "prefix")
-    resolver = MessageDefinitionResolver([prefix, *ament_prefixes()])
+    resolver = MessageDefinitionResolver([prefix, *search_prefixes()])
     top, names = _blocks(resolver.full_text("fake_msgs/msg/Thing"))
     assert top.startswith("Header header")
     assert names == [
@@ -488,11 +489,30 @@ def test_fake_package_header_shorthand_bounds_and_prefix_order(tmp_path: Path) -
         resolver.full_text("fake_msgs/thing/Thing")
 
 
-def test_ament_prefix_path_is_searched(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_core_searches_the_prefixes_it_is_given_not_the_environment(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     prefix = _fake_prefix(tmp_path / "prefix")
-    venv = ament_prefixes()
-    monkeypatch.setenv("AMENT_PREFIX_PATH", os.pathsep.join([str(prefix), *map(str, venv)]))
-    assert message_definition("fake_msgs/msg/Part") == "# a part\nstring<=8 label\nfloat64[3] xyz\n"
+    monkeypatch.setenv("AMENT_PREFIX_PATH", str(prefix))
+    with pytest.raises(MessageDefinitionError, match="no definition"):
+        message_definition("fake_msgs/msg/Part")  # the core reads no AMENT_PREFIX_PATH
+    # The ROS side reads the environment and hands the prefixes over; sys.prefix comes last.
+    prefixes = ament_prefixes()
+    assert prefixes == [prefix]
+    assert search_prefixes(prefixes) == [prefix, Path(sys.prefix)]
+    text = message_definition("fake_msgs/msg/Part", prefixes)
+    assert text == "# a part\nstring<=8 label\nfloat64[3] xyz\n"
+    with BagWriter(tmp_path / "bag", prefixes=prefixes, ros_distro="rolling") as bag:
+        bag.write("/part", "fake_msgs/msg/Part", b"\x00\x01\x00\x00", T0)
+    assert read_topics(tmp_path / "bag")["/part"].message_definition == text
+    meta = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())
+    assert meta["rosbag2_bagfile_information"]["ros_distro"] == "rolling"
+
+
+def test_ament_prefixes_of_the_environment() -> None:
+    sep = os.pathsep
+    assert ament_prefixes({"AMENT_PREFIX_PATH": f"/a{sep}{sep}/b"}) == [Path("/a"), Path("/b")]
+    assert ament_prefixes({}) == []
 
 
 def test_missing_schema_is_left_empty_not_fatal(tmp_path: Path) -> None:

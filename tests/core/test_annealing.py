@@ -124,7 +124,8 @@ def test_budget_history_and_progress():
         n_iterations=1000,
         n_chains=64,
         seed=0,
-        progress=lambda f, best: calls.append((f, best)),
+        progress=lambda stage, f, best: calls.append((stage, f, best)),
+        stage="test annealing",
     )
     # 1000 = 64 initial + 14 full batches + one batch of 40
     assert sum(rows) == 1000 == res.n_evaluations
@@ -132,7 +133,8 @@ def test_budget_history_and_progress():
     assert res.history_evaluations[0] == 64 and res.history_evaluations[-1] == 1000
     assert np.all(np.diff(res.history_best) <= 0)
     assert res.history_best[-1] == pytest.approx(res.costs[0])
-    fractions = [f for f, _ in calls]
+    assert {stage for stage, _, _ in calls} == {"test annealing"}
+    fractions = [f for _, f, _ in calls]
     assert 9 <= len(fractions) <= 11 and fractions[-1] == 1.0
     assert fractions == sorted(fractions)
 

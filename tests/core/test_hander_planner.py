@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -12,6 +13,8 @@ from handoff_core.errors import PlanningError
 from handoff_core.hander_planner import HanderParams, HanderPlanner
 from handoff_core.heuristics import HeuristicWeights
 from handoff_core.objects import load_object
+from handoff_core.params import RANGES, ParameterError
+from handoff_core.results import RejectionCode
 from handoff_core.scene import load_scene
 from handoff_core.transforms import invert_pose
 
@@ -60,19 +63,52 @@ def test_same_seed_same_plan(setup):
 
 
 @pytest.mark.parametrize(
-    ("params", "needle"),
+    ("params", "name", "needle"),
     [
-        (dict(n_iterations=0), "n_hander"),
-        (dict(n_iterations=10, k=20), "k_hander"),
-        (dict(k=0), "k_hander"),
-        (dict(n_chains=0), "n_chains"),
+        (dict(n_iterations=0), "n_iterations", "n_iterations must be in"),
+        (dict(n_iterations=10, k=20), "k", "must not exceed n_iterations"),
+        (dict(k=0), "k", "k must be in"),
+        (dict(n_chains=0), "n_chains", "n_chains must be in"),
+        (dict(n_iterations=20), "n_chains", "n_chains (32) must not exceed"),
+        (dict(gws_mu=0.0), "gws_mu", "gws_mu must be in"),
+        (dict(avoid_radius=float("nan")), "avoid_radius", "avoid_radius"),
     ],
 )
-def test_bad_parameters(setup, params, needle):
+def test_bad_parameters(setup, params, name, needle):
     scene, planner = setup
     obj = load_object("cube")
-    with pytest.raises(PlanningError, match=needle):
+    with pytest.raises(ParameterError, match=re.escape(needle)) as refused:
         planner.plan(obj, base_pose(scene, obj), HanderParams(**params))
+    assert refused.value.name == name
+
+
+def test_node_ranges_are_the_core_ranges():
+    # the one validator: what RANGES accepts at its bounds, validate() accepts
+    low = {name: r.low for name, r in RANGES.items() if name in HanderParams.__dataclass_fields__}
+    HanderParams(**{**low, "k": 1, "n_chains": 1, "n_iterations": 1}).validate()
+    with pytest.raises(ParameterError):
+        HanderParams(gws_cone_edges=RANGES["gws_cone_edges"].high + 1).validate()
+
+
+def test_rejected_candidates_carry_codes(setup):
+    scene, planner = setup
+    obj = load_object("cube")
+    plan = planner.plan(obj, base_pose(scene, obj), HanderParams(n_iterations=3000, k=4, seed=3))
+    assert plan.rejected, "a small n leaves some candidates without force closure"
+    for r in plan.rejected:
+        assert r.rejected and r.rejection_code in (
+            RejectionCode.PENETRATES_OBJECT,
+            RejectionCode.NO_IK,
+            RejectionCode.NO_FORCE_CLOSURE,
+        )
+        assert r.rejection_reason
+    for g in plan.grasps:
+        assert not g.hander.rejected and g.hander.rejection_code == RejectionCode.NONE
+    doc = plan.to_dict()
+    assert {d["rejection_code"] for d in doc["rejected"]} == {
+        r.rejection_code.name for r in plan.rejected
+    }
+    assert all(d["reason"] for d in doc["rejected"])
 
 
 def test_negative_weight_is_refused():

@@ -13,7 +13,6 @@ from handoff_core.heuristics import (
     gripper_angle_cost,
     gripper_distance_cost,
     hander_cost,
-    nearest_vertex_distances,
     opposition_cost,
     receiver_cost,
     vertex_cost,
@@ -47,20 +46,6 @@ def test_vertex_cost_weights_by_rank():
     # contact 1: 0.00/1 + 0.06/2 + 0.09/3 = 0.06 -> total 0.09
     d_sorted = np.array([[[0.01, 0.02, 0.03], [0.0, 0.06, 0.09]]])
     np.testing.assert_allclose(vertex_cost(d_sorted), [0.09])
-
-
-def test_nearest_vertex_distances_sorted_k_nearest():
-    # unit square corners, point (0.25, 0, 0):
-    # distances 0.25, 0.75, sqrt(0.0625 + 1) = 1.0308, sqrt(0.5625 + 1) = 1.25
-    vertices = np.array([[1.0, 1, 0], [0, 0, 0], [0, 1, 0], [1, 0, 0]])
-    p = np.array([[[0.25, 0, 0]]])
-    np.testing.assert_allclose(
-        nearest_vertex_distances(p, vertices, k=3), [[[0.25, 0.75, math.sqrt(1.0625)]]]
-    )
-    # k larger than the vertex count keeps all 4
-    assert nearest_vertex_distances(p, vertices, k=10).shape == (1, 1, 4)
-    with pytest.raises(PlanningError):
-        nearest_vertex_distances(p, vertices, k=0)
 
 
 def test_opposition_cost_over_pairs():
@@ -132,7 +117,7 @@ def test_receiver_cost_adds_eq_3_6_terms():
     c_h = hander_cost(d, n_OC, n_OS, d_sorted, pairs, w)
     # + 0.5 * -(6 + sqrt 2 + sqrt 26) + 2 * |pi/2 - pi|
     expected = c_h - 0.5 * (6.0 + math.sqrt(2) + math.sqrt(26)) + 2.0 * (math.pi / 2)
-    got = receiver_cost(d, n_OC, n_OS, d_sorted, pairs, p_h, p_r, g_h, g_r, math.pi, w)
+    got = receiver_cost(c_h, p_h, p_r, g_h, g_r, math.pi, w)
     np.testing.assert_allclose(got, expected)
 
 
@@ -152,14 +137,13 @@ def test_batch_equals_one_by_one():
     p_r = rng.normal(size=(N, nr, 3))
     g_h, g_r = _unit(rng, (N, 3)), _unit(rng, (N, 3))
     w = HeuristicWeights()
-    batch = receiver_cost(d, n_OC, n_OS, d_sorted, pairs, p_h, p_r, g_h, g_r, 2.0, w)
+    c_h = hander_cost(d, n_OC, n_OS, d_sorted, pairs, w)
+    batch = receiver_cost(c_h, p_h, p_r, g_h, g_r, 2.0, w)
     single = [
         receiver_cost(
-            d[i : i + 1],
-            n_OC[i : i + 1],
-            n_OS[i : i + 1],
-            d_sorted[i : i + 1],
-            pairs,
+            hander_cost(
+                d[i : i + 1], n_OC[i : i + 1], n_OS[i : i + 1], d_sorted[i : i + 1], pairs, w
+            ),
             p_h[i],
             p_r[i : i + 1],
             g_h[i],
@@ -180,11 +164,6 @@ def test_batch_equals_one_by_one():
         assert full.shape == (N,)
         parts = [fn(*(a if a is pairs else a[i : i + 1] for a in args))[0] for i in range(N)]
         np.testing.assert_allclose(full, parts, rtol=1e-12)
-    # nearest-vertex distances agree with a brute-force sort per contact
-    vertices = rng.normal(size=(20, 3))
-    p = rng.normal(size=(N, nc, 3))
-    brute = np.sort(np.linalg.norm(p[:, :, None] - vertices, axis=-1), axis=-1)[..., :k]
-    np.testing.assert_allclose(nearest_vertex_distances(p, vertices, k), brute, atol=1e-9)
 
 
 @pytest.mark.parametrize("bad", [-1.0, float("nan"), float("inf"), "1"])

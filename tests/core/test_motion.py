@@ -1,4 +1,5 @@
-"""handoff_core.motion: collision scene, OMPL planning, approach, TOPP-RA, the pipeline."""
+"""handoff_core.motion: collision scene, OMPL planning, approach, TOPP-RA, the pipeline,
+Cartesian palm moves and the rejection codes of infeasible requests."""
 
 from __future__ import annotations
 
@@ -9,14 +10,15 @@ import trimesh
 
 from handoff_core.errors import HandoffError, PlanningError
 from handoff_core.gripper import load_gripper
-from handoff_core.motion import CheckMode, CollisionChecker, Failure, MotionPlanner, Obstacle
+from handoff_core.motion import CheckMode, CollisionChecker, MotionPlanner, Obstacle
 from handoff_core.motion.approach import cartesian_path, interpolate_pose, pre_grasp_pose
 from handoff_core.motion.collision import mesh_geometry
 from handoff_core.motion.goals import nearest_equivalent
 from handoff_core.motion.joint_planner import JointPlannerParams, plan_joint_path
 from handoff_core.motion.timing import time_parameterize
-from handoff_core.motion.trajectory import Trajectory, dense_collision_check, limit_report
+from handoff_core.motion.trajectory import Trajectory, dense_collision_check
 from handoff_core.objects import load_object
+from handoff_core.results import RejectionCode
 from handoff_core.scene import load_scene
 from handoff_core.transforms import invert_pose, make_pose
 
@@ -69,19 +71,20 @@ def _free_configurations(planner, checker, n, rng, mode=CheckMode.FREE):
     return out
 
 
+def _ratios(traj: Trajectory, v: np.ndarray, a: np.ndarray) -> tuple[float, float]:
+    """Largest |velocity| / limit and |acceleration| / limit over the samples."""
+    return (
+        float(np.max(np.abs(traj.velocities) / v)),
+        float(np.max(np.abs(traj.accelerations) / a)),
+    )
+
+
 def _assert_trajectory_ok(planner, checker, traj: Trajectory, q_start, q_goal):
     entry = planner.arm("hander")
     np.testing.assert_allclose(traj.positions[0], q_start, atol=1e-9)
     np.testing.assert_allclose(traj.positions[-1], q_goal, atol=1e-9)
     np.testing.assert_allclose(traj.velocities[[0, -1]], 0.0, atol=1e-9)
-    report = limit_report(
-        traj,
-        entry.kinematics.lower,
-        entry.kinematics.upper,
-        entry.velocity_limit,
-        entry.acceleration_limit,
-    )
-    assert report.ok(), report
+    entry.limits.check(traj)
     # finite differences agree with the reported velocities (the samples are a real motion)
     dq = np.diff(traj.positions, axis=0) / np.diff(traj.times)[:, None]
     v_mid = 0.5 * (traj.velocities[1:] + traj.velocities[:-1])
@@ -258,9 +261,12 @@ def test_time_parameterization_respects_limits_and_rests_at_the_ends(planner):
             traj = time_parameterize(wp, entry.joint_names, v, a, dt=0.02, smooth=smooth)
             np.testing.assert_allclose(traj.positions[[0, -1]], wp[[0, -1]], atol=1e-9)
             np.testing.assert_allclose(traj.velocities[[0, -1]], 0.0, atol=1e-12)
-            r = limit_report(traj, -np.inf, np.inf, v, a)
-            assert r.velocity_ratio <= 1.0 and r.acceleration_ratio <= 1.0
-            assert r.velocity_ratio > 0.5  # and uses them: not needlessly slow
+            r_v, r_a = _ratios(traj, v, a)
+            assert r_v <= 1.0 and r_a <= 1.0
+            assert r_v > 0.5  # and uses them: not needlessly slow
+            slow = time_parameterize(wp, entry.joint_names, v, a, smooth=smooth, min_duration=30)
+            assert slow.duration == pytest.approx(30.0, abs=0.03)
+            np.testing.assert_allclose(slow.positions[[0, -1]], wp[[0, -1]], atol=1e-9)
             assert np.all(np.diff(traj.times) <= 0.02 + 1e-9)
             if not smooth:  # the polyline itself: every waypoint is visited
                 for w in wp:
@@ -294,9 +300,14 @@ def test_joint_planner_goes_around_a_wall_and_reports_a_closed_one():
     path = plan_joint_path(with_gap, start, goal[None], lower, upper, params)
     assert path.success, path.reason
     np.testing.assert_allclose(path.path[[0, -1]], [start, goal])
+    r = params.resolution  # OMPL checks motions every r: corners may be cut by less
+
+    def clear_of_the_core(q):  # the wall shrunk by r on every side
+        return not (abs(q[0]) < 0.1 - r and q[1] < 0.8 - r)
+
     for a, b in zip(path.path[:-1], path.path[1:], strict=True):
         for t in np.linspace(0.0, 1.0, 200):
-            assert with_gap(a + t * (b - a))
+            assert clear_of_the_core(a + t * (b - a))
     closed = plan_joint_path(
         lambda q: abs(q[0]) >= 0.1, start, goal[None], lower, upper, replace_timeout(params, 0.2)
     )
@@ -318,7 +329,8 @@ def test_random_joint_goals_plan_and_pass_the_dense_check(planner, checker, cube
     for q_goal in _free_configurations(planner, checker, 5, rng):
         result = planner.plan_to_joints("hander", q_goal, cube_world)
         assert result.success, result.message
-        assert result.reason == "" and result.trajectory.segments[0][0] == "transit"
+        assert result.code is RejectionCode.NONE
+        assert result.trajectory.segments[0][0] == "transit"
         _assert_trajectory_ok(planner, checker, result.trajectory, home, q_goal)
 
 
@@ -370,13 +382,21 @@ def test_ranked_grasps_skip_infeasible_ones_and_keep_their_reasons(planner, cube
     )
     assert ranked.chosen == 3
     assert len(ranked.attempts) == 4  # stops at the first feasible grasp
-    reasons = [a.result.reason for a in ranked.attempts]
-    assert reasons[0] == Failure.NO_IK and "reach" in ranked.attempts[0].result.message
-    assert reasons[1] in (Failure.NO_IK, Failure.GOAL_COLLISION, Failure.APPROACH_COLLISION)
-    assert reasons[2] == Failure.APPROACH_COLLISION
+    codes = [a.result.code for a in ranked.attempts]
+    assert codes[0] is RejectionCode.NO_IK and "reach" in ranked.attempts[0].result.message
+    assert codes[1] in (
+        RejectionCode.NO_IK,
+        RejectionCode.GOAL_COLLISION,
+        RejectionCode.APPROACH_COLLISION,
+    )
+    assert codes[2] is RejectionCode.APPROACH_COLLISION
     assert "vs object" in ranked.attempts[2].result.message  # the hand runs into the cube
-    assert ranked.result.success and reasons[3] == ""
+    assert ranked.result.success and codes[3] is RejectionCode.NONE
     np.testing.assert_allclose(ranked.attempts[3].X_BG, X_BO @ TOP)
+    assert all(a.seconds > 0 for a in ranked.attempts)
+    sheared = X_BO @ TOP @ np.diag([1.0, 2.0, 1.0, 1.0])  # not a rigid pose: no error
+    (bad,) = planner.plan_ranked_grasps("hander", np.eye(4), [sheared], cube_world, 0.1).attempts
+    assert bad.result.code is RejectionCode.INVALID_GOAL and "rotation" in bad.result.message
 
 
 def test_bad_inputs_are_refused_with_a_reason(planner, cube_world):
@@ -401,7 +421,76 @@ def test_bad_inputs_are_refused_with_a_reason(planner, cube_world):
         planner.plan_to_pose("hander", X, cube_world, approach_distance=-0.1)
     far = make_pose(np.eye(3), [0.0, 0.0, 3.0])
     result = planner.plan_to_pose("hander", far, cube_world)
-    assert not result.success and result.reason == Failure.NO_IK and result.trajectory is None
+    assert not result.success and result.code is RejectionCode.NO_IK and result.trajectory is None
     result = planner.plan_to_joints("hander", _q_in_table(planner), cube_world)
-    assert not result.success and result.reason == Failure.GOAL_COLLISION
+    assert not result.success and result.code is RejectionCode.GOAL_COLLISION
     assert "table" in result.message
+
+
+# ---------------------------------------------------------------- straight palm moves
+
+
+def _grasped(planner, cube_world):
+    """The configuration at the end of a planned top grasp of the cube."""
+    X_BG = _X_BO(planner, cube_world) @ TOP
+    result = planner.plan_to_pose("hander", X_BG, cube_world, approach_distance=0.1)
+    assert result.success, result.message
+    return X_BG, result.q_goal
+
+
+def test_lift_is_a_straight_timed_checked_palm_line(planner, checker, cube_world):
+    """plan_cartesian from a grasp: straight up 10 cm at a mean palm speed <= 5 cm/s, with
+    the held object left out of the world; the timed curve passes the dense check."""
+    kin = planner.arm("hander").kinematics
+    X_BG, q_grasp = _grasped(planner, cube_world)
+    held = planner.home_world()  # the cube is in the hand
+    held.arm_positions["hander"] = q_grasp
+    up_B = invert_pose(planner.arm("hander").X_WB)[:3, :3] @ np.array([0.0, 0.0, 1.0])
+    X_BU = kin.fk(q_grasp)
+    X_BU[:3, 3] += 0.10 * up_B
+    lift = planner.plan_cartesian("hander", X_BU, held, speed=0.05, segment="lift")
+    assert lift.success and lift.code is RejectionCode.NONE, lift.message
+    traj = lift.trajectory
+    assert [s[0] for s in traj.segments] == ["lift"] and traj.duration >= 0.10 / 0.05 - 1e-6
+    np.testing.assert_allclose(traj.positions[0], q_grasp, atol=1e-9)
+    np.testing.assert_allclose(kin.fk(traj.positions[-1])[:3, 3], X_BU[:3, 3], atol=1e-3)
+    p0 = kin.fk(q_grasp)[:3, 3]
+    for q in traj.sample_many(traj.dense_times(0.01))[0]:  # the executed curve, not samples
+        X = kin.fk(q)
+        off = X[:3, 3] - p0
+        assert np.linalg.norm(off - (off @ up_B) * up_B) < 2e-3  # on the vertical line
+        assert np.linalg.norm(pin.log3(X[:3, :3].T @ X_BG[:3, :3])) < 2e-2
+    planner.arm("hander").limits.check(traj)
+    with_cube = planner.home_world(cube_world.object_mesh, cube_world.X_WO)
+    with_cube.arm_positions["hander"] = q_grasp
+    assert planner.plan_cartesian("hander", X_BU, with_cube).success  # APPROACH tolerances
+    lifted = planner.home_world()
+    lifted.arm_positions["hander"] = lift.q_goal
+    X_down = X_BU.copy()
+    X_down[:3, 3] -= 0.20 * up_B  # 10 cm below the grasp: into the table
+    down = planner.plan_cartesian("hander", X_down, lifted)
+    assert not down.success and down.code is RejectionCode.TRAJECTORY_COLLISION
+    assert "table" in down.message
+
+
+def test_cartesian_moves_report_their_codes(planner, cube_world):
+    kin = planner.arm("hander").kinematics
+    home = planner.home_world()
+    X = kin.fk(planner.arm("hander").home)
+    X_far = X.copy()
+    X_far[:3, 3] += np.array([1.5, 0.0, 0.0])  # out of reach: no continuous IK
+    far = planner.plan_cartesian("hander", X_far, home)
+    assert not far.success and far.code is RejectionCode.CARTESIAN_IK
+    assert "no straight palm motion" in far.message
+    buried = planner.home_world()
+    buried.arm_positions["hander"] = _q_in_table(planner)
+    start = planner.plan_cartesian("hander", X, buried, keep_start_contacts=False)
+    assert start.code is RejectionCode.START_COLLISION and "table" in start.message
+    # by default the contacts of the start are left unchecked, the rest is checked
+    X_BU = kin.fk(buried.arm_positions["hander"])
+    X_BU[:3, 3] += np.array([0.0, 0.0, 0.03])
+    kept = planner.plan_cartesian("hander", X_BU, buried)
+    assert kept.success, kept.message
+    assert "not checked (in contact at the start): kg3_palm vs table" in kept.message
+    with pytest.raises(PlanningError, match="palm speed"):
+        planner.plan_cartesian("hander", X, home, speed=-1.0)

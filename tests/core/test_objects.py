@@ -10,6 +10,7 @@ import trimesh
 
 from handoff_core.errors import ObjectError
 from handoff_core.objects import (
+    BRUTE_FORCE_VERTICES,
     KNOWN_OBJECT_IDS,
     ClosestPoints,
     GraspObject,
@@ -260,6 +261,19 @@ def test_nearest_vertex_distances_sorted_and_brute_force(objects):
     for bad in (0, 9, 2.5):
         with pytest.raises(ValueError, match="k must be"):
             box.nearest_vertex_distances(np.zeros(3), bad)
+
+
+def test_brute_force_vertex_distances_are_the_k_d_tree_bits(objects):
+    # the boxes (8 vertices) skip the k-d tree; the answer must not change by a bit
+    rng = np.random.default_rng(5)
+    box = objects["small_box"]
+    assert len(box.vertices) <= BRUTE_FORCE_VERTICES
+    q = rng.normal(scale=0.1, size=(200, 6, 3))
+    for k in (1, 3, 8):
+        tree, _ = box._vertex_tree.query(q.reshape(-1, 3), k=k)
+        np.testing.assert_array_equal(
+            box.nearest_vertex_distances(q, k), np.reshape(tree, (200, 6, k))
+        )
 
 
 @pytest.mark.parametrize("suffix", [".stl", ".obj", ".ply"])

@@ -65,8 +65,8 @@ def test_same_seed_gives_the_pinned_top_3(planners, name):
     for ranked, (cost, q_h, Q_r, Q_p, p_OG, receiver_costs) in zip(got, PINNED[name], strict=True):
         assert ranked.hander.cost == pytest.approx(cost, rel=1e-9)
         assert ranked.q_h == pytest.approx(q_h, rel=1e-9, abs=1e-12)
-        assert ranked.q_r == pytest.approx(Q_r, rel=1e-9, abs=1e-12)
-        assert ranked.q_p == pytest.approx(Q_p, rel=1e-9, abs=1e-12)
+        assert ranked.Q_r == pytest.approx(Q_r, rel=1e-9, abs=1e-12)
+        assert ranked.Q_p == pytest.approx(Q_p, rel=1e-9, abs=1e-12)
         np.testing.assert_allclose(ranked.hander.X_OG[:3, 3], p_OG, atol=1e-6)
         assert [r.receiver.cost for r in ranked.receivers] == pytest.approx(
             receiver_costs, rel=1e-9

@@ -15,35 +15,22 @@ import numpy as np
 import pytest
 
 from handoff_core.closing import dense_link_samples
+from handoff_core.cost_models import ReceiverCostModel
 from handoff_core.errors import PlanningError
 from handoff_core.grasp_state import GraspStateSpace
 from handoff_core.gripper import load_gripper
 from handoff_core.gws import GwsParams, grasp_quality
-from handoff_core.hander_planner import HanderParams, HanderPlanner, finger_reach
+from handoff_core.hander_planner import HanderParams, HanderPlanner
 from handoff_core.heuristics import HeuristicWeights
 from handoff_core.hull import hull_signed_distance, hulls_intersect
 from handoff_core.objects import load_object
+from handoff_core.obstacles import HanderObstacle, ObjectWithObstacle
+from handoff_core.params import ParameterError
 from handoff_core.paths import config_path
-from handoff_core.quality import (
-    mean_receiver_quality,
-    normalized_quality,
-    octahedron_contacts,
-    pair_quality_Qp,
-    receiver_pair_quality,
-)
-from handoff_core.receiver_planner import (
-    COLLISION_WITH_HANDER,
-    GripperPrimitives,
-    HanderObstacle,
-    ObjectWithObstacle,
-    ReceiverCostModel,
-    ReceiverEvaluation,
-    ReceiverParams,
-    ReceiverPlanner,
-    rank_handoff,
-    rank_pairs,
-)
-from handoff_core.results import GraspResult, ReceiverPair
+from handoff_core.quality import normalized_quality, octahedron_contacts, receiver_pair_quality
+from handoff_core.ranking import final_quality_Qp, mean_receiver_quality, rank_handoff, rank_pairs
+from handoff_core.receiver_planner import ReceiverParams, ReceiverPlanner
+from handoff_core.results import GraspResult, ReceiverEvaluation, ReceiverPair, RejectionCode
 from handoff_core.transforms import make_pose, rotvec_to_matrix
 
 GWS = GwsParams(mu=0.5, cone_edges=8)
@@ -132,7 +119,7 @@ def test_pair_quality_penalty_and_means():
     assert mean_receiver_quality([0.2, 0.6, 0.4, 0.1], 3) == pytest.approx((0.6 + 0.4 + 0.2) / 3)
     assert mean_receiver_quality([0.6, 0.3], 3) == pytest.approx((0.6 + 0.3 - 1.0) / 3)
     # eq 3.10
-    assert pair_quality_Qp(0.3, 0.5) == pytest.approx(0.4)
+    assert final_quality_Qp(0.3, 0.5) == pytest.approx(0.4)
 
 
 # --------------------------------------------------------------------------- geometry
@@ -140,12 +127,12 @@ def test_pair_quality_penalty_and_means():
 
 def test_primitive_test_matches_signed_distance(gripper):
     rng = np.random.default_rng(0)
-    prims = GripperPrimitives(gripper)
+    prims = gripper.primitives
     X = make_pose(rotvec_to_matrix(rng.normal(size=(3, 3))), rng.normal(scale=0.02, size=(3, 3)))
     q = gripper.joint_positions(rng.uniform(0, 1, (3, 2)))
     p = rng.uniform(-0.15, 0.15, (20000, 3))
-    exact = prims.near(prims.shape_poses(X, q), p, 0.0)
-    grown = prims.near(prims.shape_poses(X, q), p, 0.005)
+    exact = prims.near(gripper.placed_shape_poses(X, q), p, 0.0)
+    grown = prims.near(gripper.placed_shape_poses(X, q), p, 0.005)
     for b in range(3):
         d = sdf_O(gripper, X[b], q[b], p)
         assert (d < 0).sum() > 50
@@ -157,15 +144,15 @@ def test_primitive_test_matches_signed_distance(gripper):
 def test_hulls_same_pose_intersect_far_apart_do_not(gripper):
     q = gripper.joint_positions(np.array([0.3, 0.6]))
     X = make_pose(rotvec_to_matrix(np.array([0.1, 0.2, 0.3])), np.array([0.01, 0.0, 0.02]))
-    assert hulls_intersect(gripper, X, q, gripper, X, q)
-    assert hull_signed_distance(gripper, X, q, gripper, X, q) < -0.01
+    assert hulls_intersect((gripper, X, q), (gripper, X, q))
+    assert hull_signed_distance((gripper, X, q), (gripper, X, q)) < -0.01
     far = X.copy()
     far[:3, 3] += [1.0, 0.0, 0.0]
-    assert not hulls_intersect(gripper, X, q, gripper, far, q)
+    assert not hulls_intersect((gripper, X, q), (gripper, far, q))
     # the separation along x is at least 1 m minus the hull's extent along x
     hull = to_O(X, gripper.convex_hull_points(q))
     width = np.ptp(hull[:, 0])
-    d = hull_signed_distance(gripper, X, q, gripper, far, q)
+    d = hull_signed_distance((gripper, X, q), (gripper, far, q))
     assert 1.0 - width - 1e-6 <= d <= 1.0
 
 
@@ -192,17 +179,16 @@ def test_cost_composes_pair_terms_from_the_hander_grasp(gripper):
     X_OGh = make_pose(np.diag([1.0, -1.0, -1.0]), np.array([0.0, 0.0, 0.07]))
     q_h = gripper.joint_positions(np.array([0.2, 0.7]))
     hander = HanderObstacle(gripper, X_OGh, q_h)
-    space = GraspStateSpace.for_object(obj, 2, reach=finger_reach(gripper))
+    space = GraspStateSpace.for_grasp(obj, gripper)
     X, a = space.to_grasps(space.random(5, rng))
     q = gripper.joint_positions(a)
     p_h = to_O(X_OGh, gripper.virtual_contacts(q_h)[0])
     zero = dict(k_d=0.0, k_a=0.0, k_c=0.0, k_o=0.0)
-    dg = ReceiverCostModel(
-        obj, gripper, space, HeuristicWeights(**zero, k_dg=1.0, k_ag=0.0), 8, hander, 2.0, 0.0
-    )
-    ag = ReceiverCostModel(
-        obj, gripper, space, HeuristicWeights(**zero, k_dg=0.0, k_ag=1.0), 8, hander, 2.0, 0.0
-    )
+    fixed = dict(vertex_k=8, target_angle=2.0, clearance=0.0)
+    only_dg = HeuristicWeights(**zero, k_dg=1.0, k_ag=0.0)
+    dg = ReceiverCostModel(obj, gripper, space, hander, weights=only_dg, **fixed)
+    only_ag = HeuristicWeights(**zero, k_dg=0.0, k_ag=1.0)
+    ag = ReceiverCostModel(obj, gripper, space, hander, weights=only_ag, **fixed)
     for b in range(5):
         p_r = to_O(X[b], gripper.virtual_contacts(q[b])[0])
         expected = -np.linalg.norm(p_h[:, None] - p_r[None], axis=-1).sum()
@@ -217,8 +203,17 @@ def test_states_inside_the_hander_are_infeasible(gripper):
     X_OGh = make_pose(np.diag([1.0, -1.0, -1.0]), np.array([0.0, 0.0, 0.03]))
     q_h = gripper.joint_positions(np.array([0.0, 0.5]))
     hander = HanderObstacle(gripper, X_OGh, q_h)
-    space = GraspStateSpace.for_object(obj, 2, reach=finger_reach(gripper))
-    cost = ReceiverCostModel(obj, gripper, space, HeuristicWeights(), 8, hander, math.pi, 0.005)
+    space = GraspStateSpace.for_grasp(obj, gripper)
+    cost = ReceiverCostModel(
+        obj,
+        gripper,
+        space,
+        hander,
+        weights=HeuristicWeights(),
+        vertex_k=8,
+        target_angle=math.pi,
+        clearance=0.005,
+    )
     s = space.random(400, np.random.default_rng(5))
     X, _, q = cost.grasps(s)
     c = cost.cost_or_inf(s)
@@ -249,11 +244,13 @@ def test_receivers_do_not_penetrate_the_hander(gripper, evaluations, name):
         assert sdf_O(gripper, r.X_OG, r.q_fingers, p_h).min() >= -1e-3
         assert obj.closest_points(p_r).distances.min() >= -1e-3  # nor the object
         assert r.epsilon > 0 and len(r.contacts) >= 2
-        assert r.ik_feasible and not r.rejection_reason
+        assert r.ik_feasible and not r.rejected and r.rejection_code == RejectionCode.NONE
     for r in ev.rejected:
-        assert r.rejection_reason.startswith(
-            (COLLISION_WITH_HANDER, "no force closure after closing")
+        assert r.rejection_code in (
+            RejectionCode.COLLISION_WITH_HANDER,
+            RejectionCode.NO_FORCE_CLOSURE,
         )
+        assert r.rejection_reason
 
 
 @pytest.mark.parametrize("name", ["cube", "large_box"])
@@ -265,7 +262,7 @@ def test_pairs_ranked_and_Qr_is_the_mean(gripper, evaluations, name):
     for p in ev.pairs:
         r = p.receiver
         assert p.hull_intersects == hulls_intersect(
-            gripper, r.X_OG, r.q_fingers, gripper, grasp.X_OG, grasp.q_fingers
+            (gripper, r.X_OG, r.q_fingers), (gripper, grasp.X_OG, grasp.q_fingers)
         )
         q = normalized_quality(r.epsilon, r.volume, GWS)
         assert r.quality == pytest.approx(q)
@@ -274,7 +271,7 @@ def test_pairs_ranked_and_Qr_is_the_mean(gripper, evaluations, name):
     if any(not p.hull_intersects for p in ev.pairs):
         assert not ev.pairs[0].hull_intersects
     missing = ev.k - len(ev.pairs)
-    assert ev.q_r == pytest.approx((sum(pq) - missing) / ev.k)
+    assert ev.Q_r == pytest.approx((sum(pq) - missing) / ev.k)
     assert ev.timing["total"] >= ev.timing["annealing"] > 0
 
 
@@ -294,18 +291,18 @@ def test_receiver_inside_the_hander_is_rejected(gripper, planner):
     R_end = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])  # z_G = -x_O
     end = make_pose(R_end, np.array([0.1225, 0.0, 0.0]))
     assert planner.grippers_penetration(hander, end, gripper.joint_upper, 0.004) == 0.0
-    space = GraspStateSpace.for_object(obj, 2, reach=finger_reach(gripper))
+    space = GraspStateSpace.for_grasp(obj, gripper)
     states = space.from_grasps(np.stack([overlap, end]), np.array([[0.0, 0.6], [0.0, 0.0]]))
     result = SimpleNamespace(states=states, costs=np.array([1.0, 2.0]))
-    accepted, rejected, n_closed = planner._close_and_score(
-        obj, hander, space, result, ReceiverParams(k=2)
-    )
-    assert n_closed == 2
-    assert rejected[0].rejection_reason.startswith(COLLISION_WITH_HANDER)
+    scored = planner.close_and_score(obj, hander, space, result, ReceiverParams(k=2))
+    accepted, rejected = scored.accepted, scored.rejected
+    assert scored.n_closed == 2
+    assert rejected[0].rejection_code == RejectionCode.COLLISION_WITH_HANDER
+    assert "collision with the hander gripper" in rejected[0].rejection_reason
     assert rejected[0].cost == 1.0
     assert len(accepted) + len(rejected) == 2
     assert all(r.cost == 2.0 for r in accepted)
-    assert all(not r.rejection_reason.startswith(COLLISION_WITH_HANDER) for r in rejected[1:])
+    assert all(r.rejection_code != RejectionCode.COLLISION_WITH_HANDER for r in rejected[1:])
 
 
 def test_no_room_for_the_receiver_ranks_last(gripper, planner, evaluations):
@@ -313,10 +310,14 @@ def test_no_room_for_the_receiver_ranks_last(gripper, planner, evaluations):
     obj, grasp, _ = evaluations["large_box"]
     params = ReceiverParams(n_iterations=256, k=3, clearance=1.0)
     ev = planner.evaluate(obj, grasp, gripper, params)
-    assert ev.pairs == [] and ev.q_r == -1.0 and "no collision-free" in ev.reason
+    assert ev.pairs == [] and ev.Q_r == -1.0 and "no collision-free" in ev.reason
+    assert ev.rejection_code == RejectionCode.NO_CANDIDATE
     ok = evaluations["large_box"][2]
     ranked = rank_handoff([grasp, grasp], [ev, ok])
-    assert ranked[0].q_r == ok.q_r and ranked[1].q_r == -1.0
+    assert ranked[0].Q_r == ok.Q_r and ranked[1].Q_r == -1.0
+    assert ranked[1].receivers_code == RejectionCode.NO_CANDIDATE
+    assert ranked[0].receivers_code == RejectionCode.NONE
+    assert ranked[0].rejected_receivers == ok.rejected
 
 
 def test_top_pair_avoids_intersection_when_possible():
@@ -339,17 +340,17 @@ def test_rank_handoff_orders_by_Qp(evaluations):
         evs.append(ReceiverEvaluation([], float(rng.uniform(-1, 1)), [], {}, GWS, 3))
     ranked = rank_handoff(hander, evs)
     assert [r.rank for r in ranked] == [1, 2, 3, 4, 5]
-    qp = [r.q_p for r in ranked]
+    qp = [r.Q_p for r in ranked]
     assert qp == sorted(qp, reverse=True)
     for r in ranked:
         i = next(j for j, g in enumerate(hander) if g is r.hander)
         assert r.q_h == pytest.approx(normalized_quality(r.hander.epsilon, r.hander.volume, GWS))
-        assert r.q_r == evs[i].q_r
-        assert r.q_p == pytest.approx((evs[i].q_r + r.q_h) / 2)
+        assert r.Q_r == evs[i].Q_r
+        assert r.Q_p == pytest.approx((evs[i].Q_r + r.q_h) / 2)
     # real evaluations rank too, with their receivers attached
     real = [evaluations[n] for n in ("cube", "large_box")]
     out = rank_handoff([g for _, g, _ in real], [e for _, _, e in real])
-    assert out[0].q_p >= out[1].q_p and all(r.receivers for r in out)
+    assert out[0].Q_p >= out[1].Q_p and all(r.receivers for r in out)
     with pytest.raises(PlanningError, match="one receiver evaluation per hander grasp"):
         rank_handoff(hander, evs[:-1])
 
@@ -370,23 +371,25 @@ def test_bad_hander_grasp_is_refused(gripper, planner):
 
 
 @pytest.mark.parametrize(
-    ("changes", "needle"),
+    ("changes", "name", "needle"),
     [
-        ({"k": 10, "n_iterations": 5}, "must not exceed"),
-        ({"k": 0}, "k_receiver"),
-        ({"n_iterations": 0}, "n_receiver"),
-        ({"target_angle": 4.0}, "target_angle"),
-        ({"hull_penalty": 0.5}, "hull_penalty"),
-        ({"gws_mu": 0.0}, "gws_mu"),
-        ({"clearance": float("nan")}, "clearance"),
+        ({"k": 10, "n_iterations": 5}, "k", "must not exceed"),
+        ({"k": 0}, "k", "k must be in"),
+        ({"n_iterations": 0}, "n_iterations", "n_iterations must be in"),
+        ({"target_angle": 4.0}, "target_angle", "target_angle"),
+        ({"hull_penalty": 0.5}, "hull_penalty", "hull_penalty"),
+        ({"gws_mu": 0.0}, "gws_mu", "gws_mu"),
+        ({"clearance": float("nan")}, "clearance", "clearance"),
+        ({"seed": 1.5}, "seed", "must be an integer"),
     ],
 )
-def test_bad_parameters(gripper, planner, changes, needle):
+def test_bad_parameters(gripper, planner, changes, name, needle):
     obj = load_object("cube")
     good = GraspResult("kg3", np.eye(4), np.zeros(2), [], gripper.q_open.copy())
     params = dataclasses.replace(ReceiverParams(), **changes)
-    with pytest.raises(PlanningError, match=needle):
+    with pytest.raises(ParameterError, match=needle) as refused:
         planner.evaluate(obj, good, gripper, params)
+    assert refused.value.name == name
 
 
 def test_negative_weights_are_refused():

@@ -1,32 +1,35 @@
-"""handoff_core.sim: trajectories, object bodies, arm tracking, KG-3 closing, driver, trial."""
+"""handoff_core.sim: trajectory execution, object bodies, arm tracking, KG-3 closing, driver,
+trial; and the one Trajectory type's interpolation, limits and message-free checks."""
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import time
 
 import numpy as np
 import pytest
 import trimesh
 
+from handoff_core.errors import TrajectoryError
 from handoff_core.gripper import load_gripper
+from handoff_core.motion import MotionPlanner
+from handoff_core.motion.limits import JointLimits
+from handoff_core.motion.timing import time_parameterize
+from handoff_core.motion.trajectory import (
+    Trajectory,
+    concatenate,
+    dense_collision_check,
+    monotone_slopes,
+)
 from handoff_core.objects import load_object, object_from_mesh
 from handoff_core.scene import load_scene
 from handoff_core.sim.bodies import DEFAULT_DENSITY, hull_vertices, mass_properties
 from handoff_core.sim.driver import SimDriver
-from handoff_core.sim.trajectory import (
-    JointLimits,
-    Trajectory,
-    TrajectoryError,
-    monotone_slopes,
-    path_trajectory,
-    unwrap_near,
-)
+from handoff_core.sim.executor import START_GAP_TOLERANCE
 from handoff_core.sim.trial import blend_posture, shake_trajectory
 from handoff_core.sim.world import SimWorld
-from handoff_core.transforms import make_pose
+from handoff_core.transforms import invert_pose, make_pose
 from handoff_core.trial_cli import register
 
 NAMES = [f"jaco_joint_{i}" for i in range(1, 7)]
@@ -39,6 +42,12 @@ LIMITS = JointLimits(
 )
 HOME = np.array([0.0, 3.40, 1.40, 0.0, 2.0, 0.0])
 TRACKING_TOLERANCE = 0.01  # rad: final error of every executed trajectory (the driver's default)
+CURVE_TOLERANCE = 1e-3
+"""Largest executed deviation [rad] from the checked curve at any physics step: a tenth of
+the dense check's resolution (MotionParams.dense_resolution, 0.01 rad, the joint step
+between two checked configurations), so every executed configuration lies well within
+the spacing the check vouches for (with the JACO's ~1 m reach, 1 mm at the palm against
+the 1 cm padding of free motion). Measured: about 3e-5 rad."""
 
 
 @pytest.fixture(scope="module")
@@ -56,38 +65,44 @@ def world(scene):
 # ---------------------------------------------------------------------- trajectories
 
 
-def _traj(times, positions, velocities=None, names=NAMES):
+def _traj(times, positions, velocities=None, names=NAMES, accelerations=None):
     return Trajectory(
-        list(names), np.asarray(times, float), np.asarray(positions, float), velocities
+        list(names),
+        np.asarray(times, float),
+        np.asarray(positions, float),
+        velocities,
+        accelerations,
     )
 
 
 @pytest.mark.parametrize(
-    ("traj", "reason"),
+    ("args", "reason"),
     [
-        (_traj([1.0], [[0.0]], names=["jaco_joint_9"]), "unknown joint names ['jaco_joint_9']"),
-        (_traj([1.0, 1.0], [HOME, HOME]), "strictly increasing"),
-        (_traj([1.0, 0.5], [HOME, HOME]), "point 1 at 0.5 s does not come after point 0"),
+        (([1.0], [[0.0]], None, ["jaco_joint_9"]), "unknown joint names ['jaco_joint_9']"),
+        (([1.0, 1.0], [HOME, HOME]), "strictly increasing"),
+        (([1.0, 0.5], [HOME, HOME]), "point 1 at 0.5 s does not come after point 0"),
         (
-            _traj([1.0], [HOME + np.array([0, 3.0, 0, 0, 0, 0])]),
+            ([1.0], [HOME + np.array([0, 3.0, 0, 0, 0, 0])]),
             "jaco_joint_2 = 6.4 rad is outside its limits",
         ),
-        (_traj([1.0], [HOME], np.array([[0, 0, 0, 0, 0, 2.0]])), "jaco_joint_6 velocity 2 rad/s"),
-        (_traj([1.0, 1.1], [HOME, HOME + 0.2]), "(2 rad/s), beyond its limit"),
-        (_traj([1.0], [[np.nan] * 6]), "NaN"),
-        (_traj([], np.zeros((0, 6))), "no points"),
-        (_traj([1.0], [[0.0, 1.0]], names=NAMES[:3]), "positions must be"),
+        (([1.0], [HOME], np.array([[0, 0, 0, 0, 0, 2.0]])), "jaco_joint_6 velocity 2 rad/s"),
+        (
+            ([1.0], [HOME], None, NAMES, np.array([[0, 0, 4.0, 0, 0, 0]])),
+            "jaco_joint_3 acceleration 4 rad/s^2 exceeds",
+        ),
+        (([1.0, 1.1], [HOME, HOME + 0.2]), "(2 rad/s), beyond its limit"),
+        (([1.0], [[np.nan] * 6]), "NaN"),
+        (([], np.zeros((0, 6))), "no points"),
+        (([1.0], [[0.0, 1.0]], None, NAMES[:3]), "positions must be"),
+        (([-0.5], [HOME]), "negative"),
+        (([1.0], [[1.0, 1.0]], None, [NAMES[1], NAMES[1]]), "duplicate"),
     ],
 )
-def test_bad_trajectories_are_refused_with_the_reason(traj, reason):
-    with pytest.raises(TrajectoryError, match=None) as info:
-        traj.validate(LIMITS)
+def test_bad_trajectories_are_refused_with_the_reason(args, reason):
+    """Structure is checked on construction, limits by JointLimits.check: one error type."""
+    with pytest.raises(TrajectoryError) as info:
+        LIMITS.check(_traj(*args))
     assert reason in str(info.value)
-
-
-def test_duplicate_joint_names_are_refused():
-    with pytest.raises(TrajectoryError, match="duplicate"):
-        _traj([1.0], [[1.0, 1.0]], names=[NAMES[1], NAMES[1]]).validate(LIMITS)
 
 
 def test_sampling_passes_through_the_points_and_never_overshoots():
@@ -110,51 +125,61 @@ def test_sampling_passes_through_the_points_and_never_overshoots():
 def test_sampled_velocity_is_the_derivative_of_the_position():
     rng = np.random.default_rng(3)
     q = np.cumsum(rng.uniform(-0.2, 0.2, (6, 6)), axis=0) + HOME
-    traj = _traj(np.arange(6) * 0.7, q)
-    for x in np.linspace(0.05, 3.4, 17):
-        h = 1e-6
-        fd = (traj.sample(x + h)[0] - traj.sample(x - h)[0]) / (2 * h)
-        assert np.allclose(traj.sample(x)[1], fd, atol=1e-5)
+    for v in (None, rng.uniform(-0.3, 0.3, (6, 6))):  # estimated and given velocities
+        traj = _traj(np.arange(6) * 0.7, q, v)
+        for x in np.linspace(0.05, 3.4, 17):
+            h = 1e-6
+            fd = (traj.sample(x + h)[0] - traj.sample(x - h)[0]) / (2 * h)
+            assert np.allclose(traj.sample(x)[1], fd, atol=1e-5)
+        # at the samples: the sample's position and velocity (C1 through every sample)
+        pos, vel = traj.sample_many(traj.times[1:-1])
+        assert np.allclose(pos, q[1:-1]) and np.allclose(vel, traj.point_velocities()[1:-1])
 
 
-def test_path_trajectory_respects_speed_and_acceleration_limits():
-    waypoints = np.array(
-        [
-            HOME,
-            HOME + np.array([1.0, -0.5, 0.3, 2.0, 0.0, 0.1]),
-            HOME + np.array([1.2, -0.5, 0.1, 2.5, 0.3, 0.1]),
-        ]
+def test_dense_times_bound_the_joint_step_of_the_cubic_not_the_chord():
+    """A segment whose samples coincide but whose velocities do not: the chord stands
+    still, the cubic (1) bulges by h v / 4; the dense check must see the bulge."""
+    h, v = 1.0, 0.8
+    q = np.tile(HOME, (2, 1))
+    dq = np.zeros((2, 6))
+    dq[0, 0], dq[1, 0] = v, -v
+    traj = _traj([0.0, h], q, dq)
+    t = traj.dense_times(0.01)
+    pos, _ = traj.sample_many(t)
+    assert np.max(np.abs(np.diff(pos, axis=0))) <= 0.01 + 1e-12
+    assert np.max(pos[:, 0] - HOME[0]) == pytest.approx(h * v / 4, rel=1e-3)
+    assert t[0] == 0.0 and t[-1] == h and len(t) <= 2 + np.ceil(h * v / 0.01)
+    hit = dense_collision_check(traj, lambda qk, _seg: qk[0] - HOME[0] < 0.1, 0.01)
+    assert hit is not None and 0.0 < hit[0] < h  # the chord (q constant) would pass
+
+
+def test_concatenate_joins_at_the_junction_and_refuses_a_gap():
+    a = time_parameterize(np.array([HOME, HOME + 0.3]), NAMES, LIMITS.velocity, LIMITS.acceleration)
+    b = time_parameterize(
+        np.array([HOME + 0.3, HOME]), NAMES, LIMITS.velocity, LIMITS.acceleration, segment="back"
     )
-    traj = path_trajectory(NAMES, waypoints, LIMITS)
-    traj.validate(LIMITS)
-    t = np.linspace(0, traj.duration, 2001)
-    v = np.array([traj.sample(x)[1] for x in t])
-    assert np.all(np.abs(v) <= LIMITS.velocity * (1 + 1e-6))
-    a = np.diff(v, axis=0) / np.diff(t)[:, None]
-    assert np.all(np.abs(a) <= LIMITS.acceleration * 1.02)
-    assert np.allclose(traj.positions[0], waypoints[0]) and np.allclose(
-        traj.positions[-1], waypoints[-1]
-    )
-    assert np.allclose(traj.velocities[[0, -1]], 0.0)
+    ab = concatenate([a, b])
+    assert len(ab.times) == len(a.times) + len(b.times) - 1
+    assert ab.duration == pytest.approx(a.duration + b.duration)
+    assert [s[0] for s in ab.segments] == ["transit", "back"]
+    np.testing.assert_allclose(ab.segment("back").positions, b.positions)
+    np.testing.assert_allclose(ab.segment("back").times, b.times, atol=1e-12)
+    LIMITS.check(ab)
+    with pytest.raises(TrajectoryError, match=r"starts 0\.3 rad away"):
+        concatenate([a, a])
 
 
 def test_with_start_prepends_the_current_state_or_refuses_a_jump():
     traj = _traj([2.0], [HOME + 0.1])
-    started = traj.with_start(HOME, tolerance=0.05)
+    started = traj.with_start(HOME, tolerance=START_GAP_TOLERANCE)
     assert started.times.tolist() == [0.0, 2.0] and np.allclose(started.positions[0], HOME)
     with pytest.raises(TrajectoryError, match=r"more than 0\.05 rad away"):
-        _traj([0.0, 1.0], [HOME + 0.2, HOME]).with_start(HOME, tolerance=0.05)
-
-
-def test_unwrap_picks_the_equivalent_angle_nearest_the_reference():
-    q = unwrap_near(np.array([6.0, 3.0, 1.0, -6.0, 0.5, 3.5]), HOME, LIMITS.lower, LIMITS.upper)
-    assert q[0] == pytest.approx(6.0 - 2 * math.pi) and q[3] == pytest.approx(-6.0 + 2 * math.pi)
-    assert q[1] == 3.0 and q[5] == pytest.approx(3.5 - 2 * math.pi)
+        _traj([0.0, 1.0], [HOME + 0.2, HOME]).with_start(HOME, tolerance=START_GAP_TOLERANCE)
 
 
 def test_shake_stays_within_the_arm_limits_and_returns_to_start():
     shake = shake_trajectory(HOME, NAMES, [0, 3, 5], 0.16, 1.0, 2.0)
-    shake.validate(LIMITS)
+    LIMITS.check(shake)
     assert np.max(np.abs(shake.velocities)) <= 0.51
     assert np.allclose(shake.positions[-1], HOME, atol=1e-9) and np.max(
         np.abs(shake.positions[:, 0] - HOME[0])
@@ -219,12 +244,16 @@ def test_object_settles_on_the_table_where_the_scene_puts_it(world, scene):
 # ---------------------------------------------------------------------- arm and gripper
 
 
+def _timed(limits: JointLimits, a: np.ndarray, b: np.ndarray) -> Trajectory:
+    return time_parameterize(np.array([a, b]), limits.names, limits.velocity, limits.acceleration)
+
+
 def test_arm_tracks_a_trajectory_within_tolerance(world):
     unit = world.unit("hander")
     q0 = unit.arm.arm_positions()
     goal = q0 + np.array([0.4, -0.3, 0.3, 0.5, -0.4, 0.6])
-    traj = path_trajectory(unit.arm.limits.names, np.array([q0, goal]), unit.arm.limits)
-    unit.executor.start(traj)
+    traj = _timed(unit.arm.limits, q0, goal)
+    unit.executor.start(unit.executor.prepare(traj))
     reports = []
     while not reports:
         reports = world.step()
@@ -232,11 +261,47 @@ def test_arm_tracks_a_trajectory_within_tolerance(world):
     assert name == "hander" and report.success, report.message
     assert report.final_error < TRACKING_TOLERANCE and report.max_error < 2 * TRACKING_TOLERANCE
     assert np.max(np.abs(unit.arm.arm_positions() - goal)) < TRACKING_TOLERANCE
-    unit.executor.start(
-        path_trajectory(unit.arm.limits.names, np.array([goal, q0]), unit.arm.limits)
-    )
+    unit.executor.start(unit.executor.prepare(_timed(unit.arm.limits, goal, q0)))
     while not world.step():
         pass
+
+
+def test_executed_path_follows_the_checked_curve_at_every_control_step(scene):
+    """A plan of the motion planner (transit around the table, straight approach to a
+    grasp of the cube), run by the simulator: the joint positions measured after every
+    physics step stay within CURVE_TOLERANCE of the curve the planner's dense check
+    evaluated, the Trajectory's one interpolation at that time."""
+    world = SimWorld(scene, ["hander"])
+    try:
+        unit = world.unit("hander")
+        cube = load_object("cube")
+        world.set_object(cube)
+        planner = MotionPlanner.from_scene(scene)
+        X_WO = world.object.pose()
+        state = planner.home_world(cube.mesh, X_WO)
+        state.arm_positions["hander"] = unit.arm.arm_positions()
+        X_BO = invert_pose(unit.arm.X_WB) @ X_WO
+        X_OG = make_pose(np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, 0.0365 + 0.025])  # from above
+        result = planner.plan_to_pose("hander", X_BO @ X_OG, state, approach_distance=0.08)
+        assert result.success, result.message
+        traj = result.trajectory
+        assert [s[0] for s in traj.segments] == ["transit", "approach"]
+        unit.executor.start(unit.executor.prepare(traj))
+        dt = world.params.time_step
+        errors, reports, k = [], [], 0
+        while not reports:
+            reports = world.step()
+            k += 1
+            if k * dt <= traj.duration:
+                errors.append(np.max(np.abs(unit.arm.arm_positions() - traj.position_at(k * dt))))
+        ((_, report),) = reports
+        assert report.success, report.message
+        assert len(errors) == int(traj.duration / dt + 1e-9)  # every control step compared
+        assert max(errors) < CURVE_TOLERANCE, max(errors)
+        X_WG = unit.arm.palm_pose()
+        assert np.linalg.norm(X_WG[:3, 3] - (X_WO @ X_OG)[:3, 3]) < 0.01
+    finally:
+        world.close()
 
 
 def test_fingers_close_in_free_air_with_the_coupling_until_their_limits(world):
@@ -297,13 +362,14 @@ def test_driver_refuses_bad_trajectories_and_keeps_running(scene):
         q0 = driver.joint_states("hander").positions[:6].copy()
         for bad in (
             _traj([1.0], [[0.0]], names=["elbow"]),
-            _traj([1.0, 0.5], [HOME, HOME]),
             _traj([1.0], [HOME + np.array([0, 0, 9.0, 0, 0, 0])]),
+            _traj([0.0, 1.0], [HOME + np.array([0, 0.2, 0, 0, 0, 0]), HOME]),  # a jump
         ):
             with pytest.raises(TrajectoryError):
                 driver.submit_trajectory("hander", bad)
         assert [e.success for e in events] == [False] * 3
-        assert all(e.message.startswith("refused") for e in events)
+        assert "more than 0.05 rad away" in events[2].message
+        assert all("refused: " in e.message for e in events)
         time.sleep(0.1)
         assert driver.running
         assert np.allclose(driver.joint_states("hander").positions[:6], q0, atol=1e-3)
@@ -332,4 +398,10 @@ def test_grasp_trial_runs_end_to_end_on_the_cube(capsys):
     assert result["friction_pad_object"] == pytest.approx(0.5)
     assert set(result["executions"]) == {"transfer", "approach", "lift", "hold"}
     assert all(e["success"] for e in result["executions"].values())
+    # every arm motion but the shake came from the motion stack, each with its code
+    assert {k: v["code"] for k, v in result["motions"].items()} == {
+        "transfer": "NONE",
+        "lift": "NONE",
+    }
+    assert result["lift_straight"]
     assert 1.0 < result["normal_force_final"] < 150.0  # squeezed by the finger motors only

@@ -12,8 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from handoff_bringup.bringup import Graph, GraphOptions
 from handoff_bringup.client import GraphClient
+from handoff_bringup.lifecycle import Graph
+from handoff_bringup.specs import GraphOptions
 from handoff_core.arm import ArmModel, load_arm
 from handoff_core.gripper import load_gripper
 from handoff_core.scene import load_scene
@@ -28,7 +29,7 @@ def running_graph(options: GraphOptions) -> Iterator[tuple[Graph, GraphClient]]:
 
     On a bring-up failure the error carries the nodes' logs.
     """
-    client = GraphClient(name="integration_test_client")
+    client = GraphClient(name="integration_test_client", namespace=options.namespace)
     graph = Graph(options, node=client.node)
     try:
         graph.start()

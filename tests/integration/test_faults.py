@@ -23,15 +23,16 @@ pytest.importorskip("handoff_msgs")
 
 from support import FAST_PLAN, node_logs, running_graph
 
-from handoff_bringup.bringup import HANDER, RECEIVER, RECORDER, GraphOptions
 from handoff_bringup.client import CallError
 from handoff_bringup.demo import DemoParams, object_description, plan_request, resting_pose
+from handoff_bringup.specs import GraphOptions
 from handoff_bringup.supervisor import wait_until
 from handoff_core.bag.reader import read_bag
 from handoff_core.objects import load_object
 from handoff_core.scene import load_scene
 from handoff_core.transforms import invert_pose
 from handoff_msgs.srv import PlanHandoff
+from handoff_ros.graph import HANDER, RECEIVER, RECORDER
 
 PLANNERS = (HANDER, RECEIVER)
 WAIT = 60.0  # s: a condition not met by then fails the test

@@ -30,8 +30,8 @@ from support import (
     same,
 )
 
-from handoff_bringup.bringup import GraphOptions
 from handoff_bringup.demo import DemoParams, Pipeline, PipelineReport, format_table
+from handoff_bringup.specs import GraphOptions
 from handoff_core.bag.reader import DecodedMessage, decode_bag
 from handoff_core.transforms import make_pose, quat_to_matrix
 

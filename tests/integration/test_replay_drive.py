@@ -18,14 +18,15 @@ pytest.importorskip("handoff_msgs")
 
 from support import hander_arm, joint_vector, node_logs, running_graph
 
-from handoff_bringup.bringup import HANDER, MOTION, RECEIVER, RECORDER, SIM, GraphOptions
 from handoff_bringup.client import Received
 from handoff_bringup.demo import object_description, resting_pose
+from handoff_bringup.specs import GraphOptions
 from handoff_core.bag.reader import decode_bag, read_bag
 from handoff_core.objects import load_object
 from handoff_core.scene import load_scene
 from handoff_core.transforms import invert_pose, make_pose, quat_to_matrix
 from handoff_msgs.srv import ResetScene
+from handoff_ros.graph import HANDER, MOTION, RECEIVER, RECORDER, SIM
 
 FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "ranked_cube"
 RANKED = "/handoff/ranked_grasps"

@@ -1,23 +1,23 @@
-"""The bring-up's process supervisor and graph description (no ROS graph needed)."""
+"""The bring-up: supervisor, graph description, launch file, stop signal (no ROS graph)."""
 
 from __future__ import annotations
 
+import importlib.util
+import os
 import signal
 import sys
+import time
 from pathlib import Path
 
 import pytest
 
-from handoff_bringup.bringup import (
-    GRAPH_NODES,
-    HANDER,
-    RECEIVER,
-    RECORDER,
-    BringupError,
-    GraphOptions,
-    graph_specs,
-)
+from handoff_bringup.errors import BringupError
+from handoff_bringup.specs import GraphOptions, graph_specs, parameter_text
 from handoff_bringup.supervisor import Supervisor, wait_until
+from handoff_ros.graph import GRAPH_NODES, HANDER, MOTION, RECEIVER, RECORDER, SIM, resolve
+from handoff_ros.signals import StopSignal
+
+REPO = Path(__file__).resolve().parents[2]
 
 # A child that prints a line, then on SIGINT appends its name to a file and exits 0.
 POLITE = """
@@ -123,10 +123,101 @@ def test_several_receivers_get_namespaces_and_the_hander_their_services(tmp_path
     assert "seed:=7" in specs[f"{RECEIVER}_2"].ros_args
     assert "seed:=7" not in specs[f"{RECEIVER}_1"].ros_args
     hander = specs[HANDER].ros_args
-    assert f"receiver_services:=[{', '.join(services)}]" in hander
+    relative = [s.removeprefix("/") for s in services]  # in the hander's namespace
+    assert f"receiver_services:=[{', '.join(relative)}]" in hander
     assert "n_hander:=5000" in hander
 
 
 def test_unknown_node_is_refused():
     with pytest.raises(BringupError, match="unknown nodes"):
         graph_specs(GraphOptions(nodes=("teapot_planner",), record=False), None)
+
+
+def test_default_graph_keeps_the_absolute_names(tmp_path: Path):
+    specs = {s.label: s for s in graph_specs(GraphOptions(bag_dir=tmp_path), tmp_path / "bag")}
+    assert specs[HANDER].services == ("/plan_handoff",)
+    assert specs[HANDER].topics == ("/handoff/ranked_grasps",)
+    assert specs[RECEIVER].services == ("/evaluate_receiver_grasps",)
+    assert specs[MOTION].services == ("/plan_arm_trajectory",)
+    assert specs[MOTION].topics == ("/hander/joint_trajectory", "/receiver/joint_trajectory")
+    assert specs[SIM].services == ("/reset_scene", "/hander/gripper_command")
+    assert specs[SIM].topics == ("/hander/joint_states", "/hander/execution_result")
+    for spec in specs.values():
+        assert spec.namespace == "" and "-r" not in spec.ros_args
+        assert not any(a.startswith("topic_regex:=") for a in spec.ros_args)
+
+
+def test_a_namespace_moves_the_whole_graph(tmp_path: Path):
+    options = GraphOptions(namespace="lab1", receivers=2, bag_dir=tmp_path)
+    specs = {s.label: s for s in graph_specs(options, tmp_path / "bag")}
+    assert specs[HANDER].services == ("/lab1/plan_handoff",)
+    assert specs[HANDER].ros_args[:2] == ("-r", "__ns:=/lab1")
+    # The hander names its receivers relative to its own namespace.
+    relative = "[receiver_1/evaluate_receiver_grasps, receiver_2/evaluate_receiver_grasps]"
+    assert f"receiver_services:={relative}" in specs[HANDER].ros_args
+    for i in (1, 2):
+        spec = specs[f"{RECEIVER}_{i}"]
+        assert spec.namespace == f"/lab1/receiver_{i}"
+        assert spec.services == (f"/lab1/receiver_{i}/evaluate_receiver_grasps",)
+        assert resolve(f"receiver_{i}/evaluate_receiver_grasps", "/lab1") == spec.services[0]
+    assert specs[SIM].topics == ("/lab1/hander/joint_states", "/lab1/hander/execution_result")
+    recorder = specs[RECORDER]
+    assert recorder.namespace == "/lab1" and "topic_regex:=^/lab1/" in recorder.ros_args
+
+
+def _load_launch_file():
+    path = Path(__file__).resolve().parents[2] / "handoff_bringup" / "launch" / "handoff.launch.py"
+    spec = importlib.util.spec_from_file_location("handoff_launch", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("namespace", ["", "/lab1"])
+def test_launch_file_starts_what_the_bringup_starts(tmp_path: Path, namespace: str):
+    """The launch file builds its nodes from handoff_ros.graph (checked without launch_ros)."""
+    launch = _load_launch_file()
+    config = str(tmp_path / "config")
+    options = GraphOptions(
+        namespace=namespace, receivers=3, bag_dir=tmp_path, config_dir=Path(REPO / "config")
+    )
+    specs = graph_specs(options, tmp_path / "bag")
+    nodes = launch.node_arguments(str(REPO / "config"), 3, True, str(tmp_path), namespace)
+    assert [(n["package"], n["executable"]) for n in nodes] == [
+        (s.package, s.executable) for s in specs
+    ]
+    assert [n["namespace"] or "" for n in nodes] == [s.namespace for s in specs]
+    for node, spec in zip(nodes, specs, strict=True):
+        files = [p for p in node["parameters"] if isinstance(p, str)]
+        assert files == ([str(spec.params_file)] if spec.params_file else [])
+        overrides = {k: v for p in node["parameters"] if isinstance(p, dict) for k, v in p.items()}
+        for name, value in overrides.items():
+            if name != "output_dir":
+                assert f"{name}:={parameter_text(value)}" in spec.ros_args
+    hander = next(n for n in nodes if n["package"] == HANDER)
+    assert hander["parameters"][1]["receiver_services"] == [
+        f"receiver_{i}/evaluate_receiver_grasps" for i in (1, 2, 3)
+    ]
+    assert launch.node_arguments(config, 1, False, "bags")[0]["package"] == HANDER
+    if importlib.util.find_spec("launch") is None:
+        with pytest.raises(ModuleNotFoundError):
+            launch.generate_launch_description()
+
+
+def test_stop_signal_sets_its_event_and_restores_the_handlers():
+    before = signal.getsignal(signal.SIGTERM)
+    with StopSignal() as stop:
+        assert not stop.is_set()
+        os.kill(os.getpid(), signal.SIGTERM)
+        assert stop.wait(5.0)
+        assert stop.signum == signal.SIGTERM
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_an_interrupting_stop_signal_raises_keyboard_interrupt():
+    before = signal.getsignal(signal.SIGINT)
+    with pytest.raises(KeyboardInterrupt), StopSignal(interrupt=True) as stop:
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5.0)
+    assert stop.signum == signal.SIGTERM and stop.is_set()
+    assert signal.getsignal(signal.SIGINT) is before

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import Counter
 
 import numpy as np
 import pytest
@@ -16,30 +17,32 @@ from conftest import call, wait_for_service
 from handoff_core.objects import load_object
 from handoff_core.scene import load_scene
 from handoff_core.transforms import invert_pose, matrix_to_quat
-from handoff_msgs.msg import ObjectDescription, RankedGrasps
+from handoff_msgs.msg import ObjectDescription, RankedGrasps, RejectionCode
 from handoff_msgs.srv import PlanHandoff
 
 N_FAST = 8000
 
 
-@pytest.fixture(scope="module")
-def planner(tmp_path_factory, ros_node):
+def planner_process(package: str, log_dir, *ros_args: str):
+    """`ros2 run <package> <package>` with its config/<package>.yaml and `ros_args`."""
     from conftest import NodeProcess
 
-    log_dir = tmp_path_factory.mktemp("hander")
-    node = NodeProcess(
-        "hander_grasp_planner",
-        "hander_grasp_planner",
-        ["--ros-args", "--params-file", "config/hander_grasp_planner.yaml"],
-        log_dir,
-    )
+    args = ["--ros-args", "--params-file", f"config/{package}.yaml", *ros_args]
+    return NodeProcess(package, package, args, log_dir)
+
+
+@pytest.fixture(scope="module")
+def planner(tmp_path_factory, ros_node):
+    node = planner_process("hander_grasp_planner", tmp_path_factory.mktemp("hander"))
     client = ros_node.create_client(PlanHandoff, "/plan_handoff")
     wait_for_service(ros_node, client, 60.0, node)
     yield node, client
     node.stop()
 
 
-def scene_request(object_id: str = "cube", n: int = N_FAST, k: int = 4) -> PlanHandoff.Request:
+def scene_request(
+    object_id: str = "cube", n: int = N_FAST, k: int = 4, seed: int = 3
+) -> PlanHandoff.Request:
     """A request for the object resting on the default scene's table, pose in the base frame."""
     scene = load_scene()
     obj = load_object(object_id)
@@ -51,18 +54,13 @@ def scene_request(object_id: str = "cube", n: int = N_FAST, k: int = 4) -> PlanH
     p.x, p.y, p.z = (float(v) for v in X_BO[:3, 3])
     q = request.object.pose.pose.orientation
     q.x, q.y, q.z, q.w = (float(v) for v in matrix_to_quat(X_BO[:3, :3]))
-    request.n_hander, request.k_hander, request.seed = n, k, 3
+    request.n_hander, request.k_hander, request.seed = n, k, seed
     request.target_angle = math.nan
     return request
 
 
 def test_plan_returns_ranked_grasps_and_publishes_them(planner, ros_node):
     node, client = planner
-    received: list[RankedGrasps] = []
-    qos = QoSProfile(
-        depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE
-    )
-    sub = ros_node.create_subscription(RankedGrasps, "/handoff/ranked_grasps", received.append, qos)
     response = call(ros_node, client, scene_request(), timeout=120.0)
     assert response.success, response.message
     grasps = response.result.grasps
@@ -75,15 +73,46 @@ def test_plan_returns_ranked_grasps_and_publishes_them(planner, ros_node):
     assert best.epsilon > 0.0 and len(best.contacts) >= 2
     q = best.pose.orientation
     assert abs(math.sqrt(q.x**2 + q.y**2 + q.z**2 + q.w**2) - 1.0) < 1e-9
-    deadline = time.monotonic() + 10.0
+    published = latest_ranked_grasps(ros_node)
+    assert published.request_id == response.result.request_id
+    assert [g.hander.cost for g in published.grasps] == [g.hander.cost for g in grasps]
+    assert node.alive()
+
+
+def latest_ranked_grasps(ros_node, timeout: float = 10.0) -> RankedGrasps:
+    """The message on /handoff/ranked_grasps now (transient local: the last plan's)."""
     import rclpy
 
+    received: list[RankedGrasps] = []
+    qos = QoSProfile(
+        depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE
+    )
+    sub = ros_node.create_subscription(RankedGrasps, "/handoff/ranked_grasps", received.append, qos)
+    deadline = time.monotonic() + timeout
     while not received and time.monotonic() < deadline:
         rclpy.spin_once(ros_node, timeout_sec=0.1)
     ros_node.destroy_subscription(sub)
     assert received, "nothing on /handoff/ranked_grasps"
-    assert received[-1].request_id == response.result.request_id
-    assert [g.hander.cost for g in received[-1].grasps] == [g.hander.cost for g in grasps]
+    return received[-1]
+
+
+def test_no_grasp_found_counts_rejection_codes(planner, ros_node):
+    # 64 iterations on the cube (seed 0): every closed candidate is rejected, by code
+    node, client = planner
+    response = call(ros_node, client, scene_request("cube", n=64, k=1, seed=0), timeout=60.0)
+    assert not response.success and not response.result.grasps
+    rejected = response.result.rejected
+    codes = Counter(c.rejection_code for c in rejected)
+    assert codes == {RejectionCode.NO_FORCE_CLOSURE: 6, RejectionCode.NO_IK: 1}
+    assert all(c.rejection_reason for c in rejected)
+    assert f"all {len(rejected)} candidates rejected (6 NO_FORCE_CLOSURE, 1 NO_IK)" in (
+        response.message
+    ), response.message
+    published = latest_ranked_grasps(ros_node)
+    assert published.request_id == response.result.request_id
+    assert [(c.rejection_code, c.cost) for c in published.rejected] == [
+        (c.rejection_code, c.cost) for c in rejected
+    ]
     assert node.alive()
 
 

@@ -15,11 +15,12 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from conftest import NodeProcess, call, wait_for_service
 from handoff_core.arm import load_arm
+from handoff_core.motion.limits import JointLimits
+from handoff_core.motion.timing import time_parameterize
 from handoff_core.scene import load_scene
-from handoff_core.sim.trajectory import JointLimits, path_trajectory
 from handoff_msgs.msg import ExecutionResult, ObjectDescription
 from handoff_msgs.srv import GripperCommand, ResetScene
-from jaco_sim_driver.conversions import trajectory_to_msg
+from handoff_ros.conversions import trajectory_to_msg
 
 ROOT = Path(__file__).resolve().parents[2]
 URDF = ROOT / "config" / "robots" / "jaco_kg3.urdf"
@@ -113,6 +114,11 @@ def test_both_arms_publish_joint_states_of_all_their_joints(io):
         assert np.allclose(msg.position[:6], home, atol=0.01)
 
 
+def path_trajectory(names, waypoints, limits: JointLimits):
+    """TOPP-RA rest to rest through the waypoints (the motion stack's timing)."""
+    return time_parameterize(waypoints, names, limits.velocity, limits.acceleration)
+
+
 def test_driver_tracks_a_planned_trajectory_within_tolerance(io, limits):
     scene = load_scene()
     arm = load_arm(URDF, "kg3_palm")
@@ -161,7 +167,7 @@ def test_bad_trajectories_are_refused_and_nothing_moves(io, driver, names, point
     q_before = io.arm_positions()
     result = io.send(JointTrajectory(joint_names=names, points=points))
     assert not result.success
-    assert result.message.startswith("refused") and reason in result.message
+    assert "refused: " in result.message and reason in result.message
     n = io.state_count["hander"]
     io.spin_until(lambda: io.state_count["hander"] >= n + 10, "joint states after the refusal")
     assert np.max(np.abs(io.arm_positions() - q_before)) < 1e-3  # nothing was executed

@@ -22,11 +22,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from handoff_core.errors import PlanningError
+from handoff_core.progress import ProgressFn
 
 CostFn = Callable[[np.ndarray], np.ndarray]
 FeasibleFn = Callable[[np.ndarray], np.ndarray]
 CheckFn = Callable[[np.ndarray], bool]
-ProgressFn = Callable[[float, float], None]
 
 
 def temperature(k: np.ndarray | float, t0: float, D: int, c: float = 1.0) -> np.ndarray | float:
@@ -340,6 +340,7 @@ def anneal(
     periodic: np.ndarray | None = None,
     initial: np.ndarray | None = None,
     progress: ProgressFn | None = None,
+    stage: str = "annealing",
     feasible_fn: FeasibleFn | None = None,
 ) -> AnnealResult:
     """Minimize `cost_fn` over [-1, 1]^D by VFSR (eqs 3.11-3.13) with an avoid list.
@@ -369,7 +370,7 @@ def anneal(
     - `periodic` `(D,)` bool: variables that wrap around instead of reflecting.
     - `initial` `(M, D)`, M <= n_chains: starting states of the first chains
       (the others start uniformly at random).
-    - `progress(fraction, best_cost)`: called after each tenth of the budget.
+    - `progress(stage, fraction, best_cost)`: called after each tenth of the budget.
     - `feasible_fn(states (m, D)) -> bool (m,)`: an expensive feasibility test
       (e.g. collisions) applied lazily, only to proposals that pass the
       acceptance test (and to initial and jumped states): a proposal that
@@ -511,10 +512,10 @@ def anneal(
         if progress is not None and 10 * n_eval >= next_tenth * n_iterations:
             while 10 * n_eval >= next_tenth * n_iterations:
                 next_tenth += 1
-            progress(n_eval / n_iterations, best)
+            progress(stage, n_eval / n_iterations, best)
 
     if progress is not None and next_tenth <= 10:
-        progress(1.0, best)
+        progress(stage, 1.0, best)
 
     out_states, out_costs = archive.sorted()
     if verify_final and check_fn is not None:

@@ -14,80 +14,85 @@ import json
 import os
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from handoff_core.algorithm1 import plan_handoff
 from handoff_core.errors import HandoffError
-from handoff_core.hander_planner import HanderParams, HanderPlanner
+from handoff_core.hander_planner import HanderPlanner
 from handoff_core.heuristics import HeuristicWeights
 from handoff_core.objects import load_object
-from handoff_core.receiver_planner import ReceiverParams, ReceiverPlanner
-from handoff_core.results import HandoffPlan
+from handoff_core.params import HanderParams, ReceiverParams
+from handoff_core.receiver_planner import ReceiverPlanner
+from handoff_core.results import HandoffPlan, RankedGrasp, rejection_summary
 from handoff_core.scene import DEFAULT_SCENE, load_scene
 from handoff_core.transforms import invert_pose
 from handoff_core.trial_cli import register as register_trial
 
 
 def _add_plan_arguments(parser: argparse.ArgumentParser) -> None:
-    defaults = HanderParams()
-    weights = HeuristicWeights()
+    hander, receiver, weights = HanderParams(), ReceiverParams(), HeuristicWeights()
     parser.add_argument(
         "--object", help="known object id or STL/OBJ/PLY mesh path (default: the scene's object)"
     )
     parser.add_argument("--mesh-scale", type=float, default=1.0, help="metres per mesh unit")
     parser.add_argument("--scene", default=DEFAULT_SCENE, help="scene file (config-relative)")
     parser.add_argument("--arm", default="hander", help="scene arm of the hander")
-    parser.add_argument("--n-hander", type=int, default=defaults.n_iterations, help="n_h")
-    parser.add_argument("--k-hander", type=int, default=defaults.k, help="K_h")
-    parser.add_argument(
-        "--n-chains",
-        type=int,
-        default=defaults.n_chains,
-        help="annealing chains evaluated as one batch",
-    )
-    parser.add_argument("--seed", type=int, default=defaults.seed)
-    for name in ("k_d", "k_a", "k_c", "k_o"):
+    integers = {  # option -> (default, help)
+        "n_hander": (hander.n_iterations, "n_h"),
+        "k_hander": (hander.k, "K_h"),
+        "n_chains": (hander.n_chains, "annealing chains evaluated as one batch"),
+        "seed": (hander.seed, "seed of the annealers (receiver run i: seed + i)"),
+        "n_receiver": (receiver.n_iterations, "n_r (with --pairs)"),
+        "k_receiver": (receiver.k, "K_r (with --pairs)"),
+        "workers": (min(2, os.cpu_count() or 1), "receiver processes (with --pairs)"),
+    }
+    for dest, (default, text) in integers.items():
+        parser.add_argument(f"--{dest.replace('_', '-')}", type=int, default=default, help=text)
+    for name in WEIGHT_OPTIONS:
         parser.add_argument(
             f"--{name.replace('_', '-')}",
             type=float,
             default=getattr(weights, name),
             help=f"weight {name} of eq 3.1",
         )
-    receiver = ReceiverParams()
     parser.add_argument(
         "--pairs",
         action="store_true",
         help="evaluate receiving grasps for each hander grasp (all of Algorithm 1)",
     )
-    parser.add_argument("--n-receiver", type=int, default=receiver.n_iterations, help="n_r")
-    parser.add_argument("--k-receiver", type=int, default=receiver.k, help="K_r")
     parser.add_argument(
         "--target-angle",
         type=float,
         default=None,
         help="G of eq 3.8 [rad] (default: from the scene's arm placement)",
     )
-    parser.add_argument(
-        "--workers",
-        type=int,
-        default=min(2, os.cpu_count() or 1),
-        help="processes evaluating receivers in parallel (with --pairs)",
-    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
+HANDER_OPTIONS = {
+    "n_iterations": "n_hander",
+    "k": "k_hander",
+    "n_chains": "n_chains",
+    "seed": "seed",
+}
+"""HanderParams field -> `handoff plan` option (dest) that sets it."""
+RECEIVER_OPTIONS = {"n_iterations": "n_receiver", "k": "k_receiver", "seed": "seed"}
+"""ReceiverParams field -> `handoff plan` option (dest) that sets it."""
+WEIGHT_OPTIONS = ("k_d", "k_a", "k_c", "k_o")
+"""The eq 3.1 weights the CLI sets (same names as HeuristicWeights)."""
+
+
+def _options(args: argparse.Namespace, table: dict[str, str]) -> dict:
+    return {field: getattr(args, option) for field, option in table.items()}
+
+
 def hander_params(args: argparse.Namespace) -> HanderParams:
     """HanderParams from parsed CLI arguments (validated by the planner)."""
-    return HanderParams(
-        n_iterations=args.n_hander,
-        k=args.k_hander,
-        n_chains=args.n_chains,
-        seed=args.seed,
-        weights=HeuristicWeights(k_d=args.k_d, k_a=args.k_a, k_c=args.k_c, k_o=args.k_o),
-    )
+    weights = HeuristicWeights(**_options(args, {w: w for w in WEIGHT_OPTIONS}))
+    return HanderParams(**_options(args, HANDER_OPTIONS), weights=weights)
 
 
 def run_plan(args: argparse.Namespace) -> HandoffPlan:
@@ -107,61 +112,64 @@ def run_plan(args: argparse.Namespace) -> HandoffPlan:
 
     if not getattr(args, "pairs", False):
         return planner.plan(obj, X_BO, params, progress=progress)
-    receiver_params = ReceiverParams(
-        n_iterations=args.n_receiver,
-        k=args.k_receiver,
-        seed=args.seed,
-        target_angle=scene.target_angle() if args.target_angle is None else args.target_angle,
-    )
+    angle = scene.target_angle() if args.target_angle is None else args.target_angle
+    receiver_params = ReceiverParams(**_options(args, RECEIVER_OPTIONS), target_angle=angle)
     receiver = ReceiverPlanner.from_scene(scene, "receiver")
     return plan_handoff(
         planner, receiver, obj, X_BO, params, receiver_params, progress, args.workers
     )
 
 
+def _table(plan: HandoffPlan, what: str, header: str, row: Callable[[RankedGrasp], str]) -> str:
+    """Title, `header`, one `row` per ranked grasp, and the rejected hander candidates by code."""
+    lines = [
+        f"object {plan.object_name}: {len(plan.grasps)} {what} "
+        f"({plan.timing.get('total', float('nan')):.2f} s)",
+        header,
+        *(row(g) for g in plan.grasps),
+    ]
+    if plan.rejected:
+        lines.append(f"rejected: {len(plan.rejected)} ({rejection_summary(plan.rejected)})")
+    return "\n".join(lines)
+
+
 def format_table(plan: HandoffPlan) -> str:
     """The ranked grasps as a fixed-width table."""
     if plan.pairs_evaluated:
         return format_pairs_table(plan)
-    lines = [
-        f"object {plan.object_name}: {len(plan.grasps)} grasps "
-        f"({plan.timing.get('total', float('nan')):.2f} s)",
-        f"{'rank':>4} {'cost':>9} {'epsilon':>9} {'volume':>9} {'q_h':>7} {'IK':>3} "
-        f"{'contacts':>8}  position X_OG [m]",
-    ]
-    for g in plan.grasps:
+
+    def row(g: RankedGrasp) -> str:
         h = g.hander
-        lines.append(
+        return (
             f"{g.rank:>4} {h.cost:>9.4f} {h.epsilon:>9.4f} {h.volume:>9.2e} {g.q_h:>7.4f} "
             f"{'yes' if h.ik_feasible else 'no':>3} {len(h.contacts):>8}  "
             f"{np.array2string(h.X_OG[:3, 3], precision=3, suppress_small=True)}"
         )
-    if plan.rejected:
-        lines.append(
-            f"rejected: {len(plan.rejected)} ("
-            + ", ".join(sorted({r.rejection_reason for r in plan.rejected}))
-            + ")"
-        )
-    return "\n".join(lines)
+
+    header = (
+        f"{'rank':>4} {'cost':>9} {'epsilon':>9} {'volume':>9} {'q_h':>7} {'IK':>3} "
+        f"{'contacts':>8}  position X_OG [m]"
+    )
+    return _table(plan, "grasps", header, row)
 
 
 def format_pairs_table(plan: HandoffPlan) -> str:
     """Hander grasps ranked by Q_p with their receivers (Algorithm 1) as a table."""
-    lines = [
-        f"object {plan.object_name}: {len(plan.grasps)} hander grasps ranked by Q_p "
-        f"({plan.timing.get('total', float('nan')):.2f} s)",
-        f"{'rank':>4} {'q_h':>7} {'Q_r':>7} {'Q_p':>7} {'IK':>3} {'receivers':>9} "
-        f"{'hulls free':>10} {'best q_r':>8}",
-    ]
-    for g in plan.grasps:
+
+    def row(g: RankedGrasp) -> str:
         free = sum(not r.hull_intersects for r in g.receivers)
         best = max((r.pair_quality for r in g.receivers), default=float("nan"))
-        lines.append(
-            f"{g.rank:>4} {g.q_h:>7.3f} {g.q_r:>7.3f} {g.q_p:>7.3f} "
+        return (
+            f"{g.rank:>4} {g.q_h:>7.3f} {g.Q_r:>7.3f} {g.Q_p:>7.3f} "
             f"{'yes' if g.hander.ik_feasible else 'no':>3} {len(g.receivers):>9} "
-            f"{free:>10} {best:>8.3f}"
+            f"{free:>10} {best:>8.3f} {len(g.rejected_receivers):>8}"
         )
-    return "\n".join(lines)
+
+    header = (
+        f"{'rank':>4} {'q_h':>7} {'Q_r':>7} {'Q_p':>7} {'IK':>3} {'receivers':>9} "
+        f"{'hulls free':>10} {'best q_r':>8} {'rejected':>8}"
+    )
+    return _table(plan, "hander grasps ranked by Q_p", header, row)
 
 
 def cmd_plan(args: argparse.Namespace) -> int:

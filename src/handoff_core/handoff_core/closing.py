@@ -17,6 +17,7 @@ import numpy as np
 
 from handoff_core.gripper import GripperModel
 from handoff_core.objects import GraspObject
+from handoff_core.primitive_samples import primitive_surface_samples
 from handoff_core.results import Contact
 from handoff_core.transforms import transform_points
 
@@ -25,70 +26,37 @@ PHASE_PROXIMAL, PHASE_DISTAL, PHASE_DONE = 0, 1, 2
 
 @dataclass(frozen=True)
 class ClosingParams:
-    """Closing resolution: motor step [rad], bisection depth, contact tolerance [m]."""
+    """How finely fingers close: a motor `step` [rad] of the proximal joint, bisected
+    `bisections` times at a contact; a link within `tolerance` [m] of the object touches
+    it; links are sampled `sample_spacing` [m] apart."""
 
-    step: float = 0.04
+    step: float = 0.04  # [rad]
     bisections: int = 12
-    tolerance: float = 0.001
-    sample_spacing: float = 0.004
+    tolerance: float = 0.001  # [m]
+    sample_spacing: float = 0.004  # [m]
 
 
 @dataclass(frozen=True)
 class ClosingResult:
     """Closed postures `(K, nj)` [rad], contacts per grasp, max penetration `(K,)` [m]."""
 
-    q: np.ndarray
-    contacts: list[list[Contact]]
-    penetration: np.ndarray
+    q: np.ndarray  # (K, nj) [rad]
+    contacts: list[list[Contact]]  # per grasp, one per touching link
+    penetration: np.ndarray  # (K,) [m]
 
 
 def dense_link_samples(gripper: GripperModel, spacing: float) -> list[np.ndarray]:
-    """Surface samples `p_LS (m, 3)` of every link's primitives in its link frame, per link."""
+    """Surface samples `p_LS (m, 3)` of every link's primitives in its link frame, per link.
+
+    The samplers of `primitive_samples` at `spacing` [m] (a few mm for closing and
+    for the receiver's collision check, against the 2-3 cm annealing samples).
+    """
     per_link: list[list[np.ndarray]] = [[] for _ in gripper.link_names]
     for shape in gripper.shapes:
-        if shape.kind == "box":
-            p_S = _box_surface(np.asarray(shape.size, dtype=float), spacing)
-        else:
-            radius, length = (float(v) for v in shape.size)
-            p_S = _cylinder_surface(radius, length, spacing)
+        p_S = primitive_surface_samples(shape.kind, shape.size, spacing)
         p_L = p_S @ shape.X_LS[:3, :3].T + shape.X_LS[:3, 3]
         per_link[gripper.link_names.index(shape.link)].append(p_L)
     return [np.concatenate(p) if p else np.zeros((0, 3)) for p in per_link]
-
-
-def _axis(n: float, spacing: float) -> np.ndarray:
-    return np.linspace(-0.5 * n, 0.5 * n, max(2, int(np.ceil(n / spacing)) + 1))
-
-
-def _box_surface(size: np.ndarray, spacing: float) -> np.ndarray:
-    faces = []
-    for axis in range(3):
-        u, v = [a for a in range(3) if a != axis]
-        gu, gv = np.meshgrid(_axis(size[u], spacing), _axis(size[v], spacing), indexing="ij")
-        for sign in (-0.5, 0.5):
-            p = np.zeros((gu.size, 3))
-            p[:, u], p[:, v], p[:, axis] = gu.ravel(), gv.ravel(), sign * size[axis]
-            faces.append(p)
-    return np.unique(np.round(np.concatenate(faces), 9), axis=0)
-
-
-def _cylinder_surface(radius: float, length: float, spacing: float) -> np.ndarray:
-    n_around = max(8, int(np.ceil(2 * np.pi * radius / spacing)))
-    theta = np.linspace(0.0, 2 * np.pi, n_around, endpoint=False)
-    z = _axis(length, spacing)
-    side = np.stack(
-        np.broadcast_arrays(radius * np.cos(theta)[:, None], radius * np.sin(theta)[:, None], z),
-        axis=-1,
-    ).reshape(-1, 3)
-    caps = []
-    for r in np.arange(spacing, radius, spacing):
-        k = max(6, int(np.ceil(2 * np.pi * r / spacing)))
-        t = np.linspace(0.0, 2 * np.pi, k, endpoint=False)
-        ring = np.stack([r * np.cos(t), r * np.sin(t), np.zeros(k)], axis=-1)
-        offset = np.array([0.0, 0.0, 0.5 * length])
-        caps += [ring - offset, ring + offset]
-    caps.append(np.array([[0, 0, -0.5 * length], [0, 0, 0.5 * length]]))
-    return np.concatenate([side, *caps])
 
 
 class FingerCloser:

@@ -7,9 +7,27 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
 from handoff_core.errors import HandoffError
 from handoff_core.transforms import pose_from_xyz_rpy
+
+
+def read_yaml_mapping(path: Path, error: type[HandoffError], what: str) -> dict:
+    """The top-level mapping of the YAML description file `path`.
+
+    Raises `error` naming the file when it is missing, not YAML, or not a mapping;
+    `what` names the kind of file ("gripper description", "arm description").
+    """
+    if not path.is_file():
+        raise error(f"{what} {path} does not exist")
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise error(f"{path}: not valid YAML: {exc}") from None
+    if not isinstance(doc, dict):
+        raise error(f"{path}: top level must be a mapping")
+    return doc
 
 
 class FieldReader:

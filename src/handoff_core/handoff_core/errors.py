@@ -23,3 +23,8 @@ class SceneError(HandoffError):
 
 class PlanningError(HandoffError):
     """Planning parameters are out of range or no feasible solution exists."""
+
+
+class TrajectoryError(PlanningError):
+    """A joint trajectory that is malformed (times, shapes, joints) or cannot be executed
+    (beyond the joint limits, a jump from the current state)."""

@@ -35,8 +35,18 @@ from __future__ import annotations
 import numpy as np
 
 from handoff_core.errors import PlanningError
+from handoff_core.gripper import GripperModel
 
 N_POSE = 6
+MIN_REACH = 0.02
+"""Smallest `finger_reach` [m]: a gripper whose fingers do not pass the palm still
+searches standoffs up to 2 cm."""
+
+
+def finger_reach(gripper: GripperModel) -> float:
+    """How far beyond the palm surface the open fingers reach [m] (the largest standoff)."""
+    p = gripper.surface_points(gripper.q_open)
+    return float(max(np.max(p[:, 2]), MIN_REACH))
 
 
 class GraspStateSpace:
@@ -88,6 +98,11 @@ class GraspStateSpace:
     ) -> GraspStateSpace:
         """From anything with `half_extents` and `characteristic_length` (a GraspObject)."""
         return cls(obj.half_extents, obj.characteristic_length, n_eigengrasps, reach, **kwargs)
+
+    @classmethod
+    def for_grasp(cls, obj: object, gripper: GripperModel) -> GraspStateSpace:
+        """The space of `gripper` around `obj`: its eigengrasps, `finger_reach` as reach."""
+        return cls.for_object(obj, gripper.eigengrasps.shape[0], reach=finger_reach(gripper))
 
     @property
     def dimension(self) -> int:

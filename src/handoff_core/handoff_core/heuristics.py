@@ -16,7 +16,7 @@ contacts, both expressed in the object frame O:
 - `n_OS` `(N, nc, 3)`: unit outward object normal at the surface point S
   closest to C;
 - `d_sorted` `(N, nc, k)`: distances from C to its k nearest mesh vertices,
-  ascending (see `nearest_vertex_distances`) [m].
+  ascending (`GraspObject.nearest_vertex_distances`) [m].
 """
 
 from __future__ import annotations
@@ -59,30 +59,6 @@ def angle_cost(n_OC: np.ndarray, n_OS: np.ndarray) -> np.ndarray:
     n_OC = np.asarray(n_OC, dtype=float)
     n_OS = np.asarray(n_OS, dtype=float)
     return np.sum(angle_between(n_OC, -n_OS), axis=-1)
-
-
-def nearest_vertex_distances(
-    p_OC: np.ndarray, vertices: np.ndarray, k: int = DEFAULT_VERTEX_K
-) -> np.ndarray:
-    """Distances [m] from each contact `p_OC` `(N, nc, 3)` to its k nearest of
-    `vertices` `(V, 3)`, sorted ascending: `(N, nc, min(k, V))`, input of eq 3.4."""
-    if k < 1:
-        raise PlanningError(f"vertex count k must be >= 1, got {k}")
-    p_OC = np.asarray(p_OC, dtype=float)
-    vertices = np.asarray(vertices, dtype=float)
-    if vertices.ndim != 2 or vertices.shape[0] == 0:
-        raise PlanningError("vertices must be a non-empty (V, 3) array")
-    # Squared distances through |p|^2 + |v|^2 - 2 p.v: one matmul instead of
-    # an (N, nc, V, 3) difference tensor.
-    d2 = (
-        np.sum(p_OC**2, axis=-1)[..., None]
-        + np.sum(vertices**2, axis=-1)
-        - 2.0 * (p_OC @ vertices.T)
-    )
-    k = min(k, vertices.shape[0])
-    if k < vertices.shape[0]:
-        d2 = np.partition(d2, k - 1, axis=-1)[..., :k]
-    return np.sqrt(np.maximum(np.sort(d2, axis=-1), 0.0))
 
 
 def vertex_cost(d_sorted: np.ndarray) -> np.ndarray:
@@ -135,16 +111,19 @@ def gripper_distance_cost(p_OC_hander: np.ndarray, p_OC_receiver: np.ndarray) ->
     return -np.sum(np.linalg.norm(diff, axis=-1), axis=(-2, -1))
 
 
-def gripper_angle_cost(g_hander: np.ndarray, g_receiver: np.ndarray, G: float) -> np.ndarray:
-    """Eq 3.8: c_ag = |angle(g_h, g_r) - G| [rad].
+def gripper_angle_cost(
+    g_hander: np.ndarray, g_receiver: np.ndarray, target_angle: float
+) -> np.ndarray:
+    """Eq 3.8: c_ag = |angle(g_h, g_r) - G| [rad], G the `target_angle`.
 
     `g_hander` `(3,)` or `(N, 3)` and `g_receiver` `(N, 3)` are the grippers'
-    approach axes (palm +z, the third column of R_OG); `G` [rad] is the
-    desired angle between them, in [0, pi] (pi: grippers facing each other).
+    approach axes (palm +z, the third column of R_OG); `target_angle` G [rad]
+    is the desired angle between them, in [0, pi] (pi: grippers facing each
+    other). (The thesis' G is this angle, not the palm frame G.)
     """
     g_h = np.asarray(g_hander, dtype=float)
     g_r = np.asarray(g_receiver, dtype=float)
-    return np.abs(angle_between(np.broadcast_to(g_h, g_r.shape), g_r) - G)
+    return np.abs(angle_between(np.broadcast_to(g_h, g_r.shape), g_r) - target_angle)
 
 
 @dataclass(frozen=True)
@@ -167,12 +146,12 @@ class HeuristicWeights:
     - `k_ag` = 1 /rad: like `k_a`.
     """
 
-    k_d: float = 100.0
-    k_a: float = 1.0
-    k_c: float = 15.0
-    k_o: float = 1.0
-    k_dg: float = 2.0
-    k_ag: float = 1.0
+    k_d: float = 100.0  # [1/m]
+    k_a: float = 1.0  # [1/rad]
+    k_c: float = 15.0  # [1/m]
+    k_o: float = 1.0  # [1/rad]
+    k_dg: float = 2.0  # [1/m]
+    k_ag: float = 1.0  # [1/rad]
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -208,28 +187,23 @@ def hander_cost(
 
 
 def receiver_cost(
-    d: np.ndarray,
-    n_OC: np.ndarray,
-    n_OS: np.ndarray,
-    d_sorted: np.ndarray | None,
-    pairs: np.ndarray,
+    c_h: np.ndarray,
     p_OC_hander: np.ndarray,
     p_OC_receiver: np.ndarray,
     g_hander: np.ndarray,
     g_receiver: np.ndarray,
-    G: float,
+    target_angle: float,
     weights: HeuristicWeights,
 ) -> np.ndarray:
     """Eq 3.6: C_r = C_h + k_dg c_dg + k_ag c_ag, `(N,)` dimensionless.
 
-    The first five arguments describe the receiver's own contacts (eq 3.1);
-    `p_OC_receiver` are the receiver's virtual contacts, usually the same
-    points whose distances are `d`. See `gripper_distance_cost` (eq 3.7, enters
-    negated) and `gripper_angle_cost` (eq 3.8).
+    `c_h` `(N,)` is eq 3.1 (`hander_cost`) of the receiver's own contacts, whose
+    points are `p_OC_receiver`; see `gripper_distance_cost` (eq 3.7, enters negated)
+    and `gripper_angle_cost` (eq 3.8) for the other arguments.
     """
-    cost = hander_cost(d, n_OC, n_OS, d_sorted, pairs, weights)
+    cost = c_h
     if weights.k_dg > 0:
         cost = cost + weights.k_dg * gripper_distance_cost(p_OC_hander, p_OC_receiver)
     if weights.k_ag > 0:
-        cost = cost + weights.k_ag * gripper_angle_cost(g_hander, g_receiver, G)
+        cost = cost + weights.k_ag * gripper_angle_cost(g_hander, g_receiver, target_angle)
     return cost

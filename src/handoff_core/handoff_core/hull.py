@@ -64,41 +64,33 @@ def _transform(X_OG: np.ndarray) -> coal.Transform3s:
     return coal.Transform3s(X[:3, :3].copy(), X[:3, 3].copy())
 
 
-def hull_signed_distance(
-    gripper_a: GripperModel,
-    X_OA: np.ndarray,
-    q_a: np.ndarray,
-    gripper_b: GripperModel,
-    X_OB: np.ndarray,
-    q_b: np.ndarray,
-) -> float:
-    """Signed distance [m] between the two grippers' convex hulls, < 0 when they overlap.
+GripperAt = tuple[GripperModel, np.ndarray, np.ndarray]
+"""A gripper at its final pose: (model, palm pose X_OG (4, 4) in O, finger joints q (nj,) [rad])."""
 
-    `X_OA`, `X_OB` (4, 4) are the palm poses in O and `q_a`, `q_b` the final
-    finger joint positions [rad]. Positive values are the GJK separation
-    distance, negative ones minus the EPA penetration depth.
+
+def _posed_hull(at: GripperAt) -> tuple[coal.ConvexBase, coal.Transform3s]:
+    gripper, X_OG, q = at
+    return gripper_hull(gripper, q), _transform(X_OG)
+
+
+def hull_signed_distance(a: GripperAt, b: GripperAt) -> float:
+    """Signed distance [m] between the convex hulls of grippers `a` and `b`, < 0 when they overlap.
+
+    Positive values are the GJK separation distance, negative ones minus the EPA
+    penetration depth.
     """
-    hull_a, hull_b = gripper_hull(gripper_a, q_a), gripper_hull(gripper_b, q_b)
     request = coal.DistanceRequest()
     request.enable_signed_distance = True
     result = coal.DistanceResult()
-    return float(coal.distance(hull_a, _transform(X_OA), hull_b, _transform(X_OB), request, result))
+    return float(coal.distance(*_posed_hull(a), *_posed_hull(b), request, result))
 
 
-def hulls_intersect(
-    gripper_a: GripperModel,
-    X_OA: np.ndarray,
-    q_a: np.ndarray,
-    gripper_b: GripperModel,
-    X_OB: np.ndarray,
-    q_b: np.ndarray,
-) -> bool:
-    """§3.3.2: do the convex hulls of the two grippers at their final poses intersect?
+def hulls_intersect(a: GripperAt, b: GripperAt) -> bool:
+    """§3.3.2: do the convex hulls of grippers `a` and `b` at their final poses intersect?
 
-    Arguments as in `hull_signed_distance`; touching hulls count as intersecting.
+    Touching hulls count as intersecting.
     """
-    hull_a, hull_b = gripper_hull(gripper_a, q_a), gripper_hull(gripper_b, q_b)
     request = coal.CollisionRequest()
     result = coal.CollisionResult()
-    coal.collide(hull_a, _transform(X_OA), hull_b, _transform(X_OB), request, result)
+    coal.collide(*_posed_hull(a), *_posed_hull(b), request, result)
     return bool(result.isCollision())

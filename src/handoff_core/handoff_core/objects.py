@@ -41,6 +41,8 @@ KNOWN_OBJECT_IDS = (
 MESH_SUFFIXES = (".stl", ".obj", ".ply")
 FACET_TOL = 1e-4
 """Largest distance between a cylinder's round side and its mesh [m]."""
+BRUTE_FORCE_VERTICES = 16
+"""Meshes with at most this many vertices skip the k-d tree in `nearest_vertex_distances`."""
 
 # Table 5.1 in metres: boxes as extents along (x, y, z) = (length, width, height).
 _BOXES = {
@@ -111,16 +113,25 @@ class GraspObject:
     def nearest_vertex_distances(self, p_OQ: np.ndarray, k: int) -> np.ndarray:
         """Distances [m] from `p_OQ (..., 3)` to the k nearest mesh vertices, `(..., k)` ascending.
 
-        These are the sorted d_ij of eq 3.4, truncated to the k nearest vertices.
+        These are the sorted d_ij of eq 3.4, truncated to the k nearest vertices. Meshes
+        of at most `BRUTE_FORCE_VERTICES` vertices (the boxes) are answered by brute force,
+        the squared distances summed per axis as the k-d tree sums them, so both paths
+        give the same bits.
         """
         q = _as_points(p_OQ, "p_OQ")
-        n_vertices = len(self.vertices)
-        if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 1 <= k <= n_vertices:
-            raise ValueError(
-                f"k must be an integer in [1, {n_vertices}] for {self.name}, got {k!r}"
-            )
-        flat = q.reshape(-1, 3)
-        d, _ = self._vertex_tree.query(flat, k=int(k))
+        V = self.vertices
+        if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 1 <= k <= len(V):
+            raise ValueError(f"k must be an integer in [1, {len(V)}] for {self.name}, got {k!r}")
+        if len(V) <= BRUTE_FORCE_VERTICES:
+            diff = q[..., None, :] - V  # (..., V, 3)
+            d2 = diff[..., 0] * diff[..., 0]
+            d2 += diff[..., 1] * diff[..., 1]
+            d2 += diff[..., 2] * diff[..., 2]
+            if k < len(V):
+                d2 = np.partition(d2, k - 1, axis=-1)[..., :k]
+            d2.sort(axis=-1)
+            return np.sqrt(d2)
+        d, _ = self._vertex_tree.query(q.reshape(-1, 3), k=int(k))
         return np.asarray(d, dtype=float).reshape(*q.shape[:-1], int(k))
 
 

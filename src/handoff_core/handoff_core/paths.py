@@ -1,8 +1,11 @@
 """Where the configuration tree (robots, grippers, objects, scenes, parameters) is found.
 
-Order: the HANDOFF_CONFIG_DIR environment variable; the repository's config/
-when running from a source checkout; share/handoff_core/config of an
-installed workspace (found through AMENT_PREFIX_PATH).
+Order: the HANDOFF_CONFIG_DIR environment variable; the repository's config/ when
+running from a source checkout (a ``config`` directory next to a parent of this file);
+``share/handoff_core/config`` of the install prefix this package was installed into
+(a parent of this file: ``<prefix>/lib/pythonX.Y/site-packages/handoff_core``), which
+is where colcon (isolated or merged) and pip put the config tree. No ROS environment
+variable is read: the package finds its own prefix.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from pathlib import Path
 from handoff_core.errors import HandoffError
 
 _MARKER = Path("scenes") / "handoff.yaml"
+_INSTALLED = Path("share") / "handoff_core" / "config"
 
 
 def config_dir() -> Path:
@@ -23,17 +27,10 @@ def config_dir() -> Path:
         if (path / _MARKER).is_file():
             return path
         raise HandoffError(f"HANDOFF_CONFIG_DIR={env} does not contain {_MARKER}")
-    searched = []
-    for parent in Path(__file__).resolve().parents:
-        candidate = parent / "config"
-        searched.append(candidate)
-        if (candidate / _MARKER).is_file():
-            return candidate
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-        if not prefix:
-            continue
-        candidate = Path(prefix) / "share" / "handoff_core" / "config"
-        searched.append(candidate)
+    parents = Path(__file__).resolve().parents
+    searched = [parent / "config" for parent in parents]
+    searched += [parent / _INSTALLED for parent in parents]
+    for candidate in searched:
         if (candidate / _MARKER).is_file():
             return candidate
     raise HandoffError(

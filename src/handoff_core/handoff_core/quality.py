@@ -1,5 +1,7 @@
 """One dimensionless quality scale for hander and receiver grasps (thesis §3.2.3, §3.3.2, §3.4).
 
+Eq 3.9 (Q_r) and eq 3.10 (Q_p) combine these qualities in `ranking.py`.
+
 The thesis sums the GWS epsilon and volume of a grasp (§3.2.3) and averages
 the hander's quality q_h with the mean receiver quality Q_r (eq 3.10). Raw
 epsilon (Ferrari-Canny L1, a wrench length) and raw volume (a 6-D volume of
@@ -33,8 +35,6 @@ intersecting ones keep their order.
 from __future__ import annotations
 
 import functools
-import math
-from collections.abc import Sequence
 
 import numpy as np
 
@@ -89,11 +89,6 @@ def normalized_quality(
     return float(q) if q.ndim == 0 else q
 
 
-def grasp_scale_quality(grasp: object, params: GwsParams) -> float:
-    """q of anything with `epsilon` and `volume` attributes (a GraspResult)."""
-    return float(normalized_quality(grasp.epsilon, grasp.volume, params))
-
-
 def receiver_pair_quality(
     q: float | np.ndarray,
     hulls_intersect: bool | np.ndarray,
@@ -108,32 +103,3 @@ def receiver_pair_quality(
         raise PlanningError(f"hull_penalty must be >= 1 (above any quality), got {hull_penalty}")
     out = np.asarray(q, dtype=float) - hull_penalty * np.asarray(hulls_intersect, dtype=float)
     return float(out) if out.ndim == 0 else out
-
-
-def mean_receiver_quality(
-    pair_qualities: Sequence[float] | np.ndarray,
-    k_r: int,
-    hull_penalty: float = HULL_PENALTY,
-) -> float:
-    """Eq 3.9: Q_r = (1 / K_r) sum_{i=1..K_r} q_r,i over the K_r best pair qualities.
-
-    Only the `k_r` best values are averaged. When fewer than K_r receiving
-    grasps were found, each missing one counts as the worst possible pair
-    quality, -H_q (no quality and intersecting hulls), so a hander grasp that
-    leaves room for fewer receiving grasps is ranked lower.
-    """
-    if k_r < 1:
-        raise PlanningError(f"K_r must be >= 1, got {k_r}")
-    q = np.sort(np.asarray(pair_qualities, dtype=float).reshape(-1))[::-1][:k_r]
-    if np.any(~np.isfinite(q)):
-        raise PlanningError("pair qualities must be finite")
-    missing = k_r - q.size
-    return float((q.sum() - missing * hull_penalty) / k_r)
-
-
-def pair_quality_Qp(Q_r: float, q_h: float) -> float:
-    """Eq 3.10: Q_p = (Q_r + q_h) / 2, both on the `normalized_quality` scale."""
-    Q_r, q_h = float(Q_r), float(q_h)
-    if not (math.isfinite(Q_r) and math.isfinite(q_h)):
-        raise PlanningError(f"Q_r and q_h must be finite, got {Q_r}, {q_h}")
-    return 0.5 * (Q_r + q_h)

@@ -1,17 +1,22 @@
 """What the planners return: grasp candidates, receiver pairs and ranked handoff plans.
 
-Every candidate keeps its cost, its quality terms and, when it was dropped, the
-reason (no IK solution, collision with the table, no force closure, ...), so a
-plan can be inspected after the fact.
+Every candidate keeps its cost, its quality terms and, when it was dropped, why:
+a `RejectionCode` (no IK solution, penetration, no force closure, collision with
+the hander gripper, ...) for programs and a text for people, so a plan can be
+inspected after the fact (MoveIt Task Constructor's SolutionInfo, the thesis'
+rejection reasons).
 """
 
 from __future__ import annotations
 
 import enum
+from collections import Counter
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from handoff_core.gws import GwsParams
 from handoff_core.transforms import matrix_to_quat
 
 
@@ -37,6 +42,8 @@ class RejectionCode(enum.IntEnum):
     PLANNING_TIMEOUT = 14
     TIMING = 15
     TRAJECTORY_COLLISION = 16
+    CARTESIAN_IK = 17
+    INVALID_GOAL = 18
 
 
 @dataclass(frozen=True)
@@ -65,7 +72,17 @@ class GraspResult:
     ik_feasible: bool = False
     arm_joint_names: list[str] = field(default_factory=list)
     q_arm: np.ndarray | None = None
+    rejection_code: RejectionCode = RejectionCode.NONE
     rejection_reason: str = ""
+
+    @property
+    def rejected(self) -> bool:
+        """True when a planner dropped this candidate (`rejection_code` is not NONE)."""
+        return self.rejection_code != RejectionCode.NONE
+
+    def reject(self, code: RejectionCode, reason: str) -> None:
+        """Mark the candidate as dropped: `code` for programs, `reason` for people."""
+        self.rejection_code, self.rejection_reason = RejectionCode(code), reason
 
     def to_dict(self) -> dict:
         """JSON-ready dictionary (positions in m, quaternion [x, y, z, w], angles in rad)."""
@@ -85,7 +102,14 @@ class GraspResult:
                 {"point": c.p_OC.tolist(), "normal": c.n_OC.tolist(), "link": c.link}
                 for c in self.contacts
             ],
-            **({"rejection_reason": self.rejection_reason} if self.rejection_reason else {}),
+            **(
+                {
+                    "rejection_code": self.rejection_code.name,
+                    "rejection_reason": self.rejection_reason,
+                }
+                if self.rejected
+                else {}
+            ),
         }
 
 
@@ -109,23 +133,59 @@ class ReceiverPair:
 
 
 @dataclass
+class ReceiverEvaluation:
+    """Receiving grasps for one hander grasp (Algorithm 1 steps 4-5).
+
+    `pairs` best first (at most K_r), `Q_r` of eq 3.9 (a missing pair counts
+    -H_q, see `ranking.mean_receiver_quality`), `rejected` the closed candidates
+    dropped, each with its code and text, `timing` [s], `gws` the GWS parameters
+    of the quality scale, `k` K_r, `stats` counters; `rejection_code`
+    NO_CANDIDATE and `reason` when the search found no collision-free state at
+    all (NONE and empty otherwise).
+    """
+
+    pairs: list[ReceiverPair]
+    Q_r: float
+    rejected: list[GraspResult]
+    timing: dict[str, float]
+    gws: GwsParams
+    k: int
+    stats: dict[str, float] = field(default_factory=dict)
+    rejection_code: RejectionCode = RejectionCode.NONE
+    reason: str = ""
+
+
+@dataclass
 class RankedGrasp:
-    """A hander grasp with its hander quality q_h, Q_r (eq 3.9) and Q_p (eq 3.10)."""
+    """A hander grasp with its hander quality q_h, Q_r (eq 3.9) and Q_p (eq 3.10).
+
+    `receivers` are its receiver pairs, best first (q_r,i of each is
+    `ReceiverPair.pair_quality`); `rejected_receivers` the receiving candidates
+    dropped on the way, each with its code; `receivers_code` is NO_CANDIDATE (with
+    `receivers_reason`) when the receiver search found no collision-free state at all.
+    """
 
     rank: int
     hander: GraspResult
     q_h: float
-    q_r: float = float("nan")
-    q_p: float = float("nan")
+    Q_r: float = float("nan")
+    Q_p: float = float("nan")
     receivers: list[ReceiverPair] = field(default_factory=list)
+    rejected_receivers: list[GraspResult] = field(default_factory=list)
+    receivers_code: RejectionCode = RejectionCode.NONE
+    receivers_reason: str = ""
 
     def to_dict(self, with_pairs: bool) -> dict:
         """JSON-ready dictionary; pair terms only when receivers were evaluated."""
         out = {"rank": self.rank, **self.hander.to_dict(), "q_h": float(self.q_h)}
         if with_pairs:
-            out["Q_r"] = float(self.q_r)
-            out["Q_p"] = float(self.q_p)
+            out["Q_r"] = float(self.Q_r)
+            out["Q_p"] = float(self.Q_p)
             out["receivers"] = [r.to_dict() for r in self.receivers]
+            out["rejected_receivers"] = [rejection_to_dict(r) for r in self.rejected_receivers]
+            if self.receivers_code != RejectionCode.NONE:
+                out["receivers_rejection_code"] = self.receivers_code.name
+                out["receivers_rejection_reason"] = self.receivers_reason
         return out
 
 
@@ -149,10 +209,17 @@ class HandoffPlan:
             "gws": dict(self.gws),
             "timing": {k: float(v) for k, v in self.timing.items()},
             "stats": dict(self.stats),
-            "rejected": [
-                {"cost": float(r.cost), "reason": r.rejection_reason} for r in self.rejected
-            ],
+            "rejected": [rejection_to_dict(r) for r in self.rejected],
         }
+
+
+def rejection_to_dict(grasp: GraspResult) -> dict:
+    """{cost, rejection_code (the RejectionCode name), reason} of a dropped candidate."""
+    return {
+        "cost": float(grasp.cost),
+        "rejection_code": grasp.rejection_code.name,
+        "reason": grasp.rejection_reason,
+    }
 
 
 def pose_to_dict(X: np.ndarray) -> dict:
@@ -161,3 +228,12 @@ def pose_to_dict(X: np.ndarray) -> dict:
         "position": [float(v) for v in X[:3, 3]],
         "orientation": [float(v) for v in matrix_to_quat(X[:3, :3])],
     }
+
+
+def rejection_summary(rejected: Iterable[GraspResult]) -> str:
+    """How many candidates each code rejected, most frequent first.
+
+    For example "3 NO_IK, 1 NO_FORCE_CLOSURE"; empty for no candidates.
+    """
+    counts = Counter(r.rejection_code for r in rejected)
+    return ", ".join(f"{n} {code.name}" for code, n in counts.most_common())

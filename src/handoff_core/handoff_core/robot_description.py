@@ -21,11 +21,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from handoff_core.description_fields import FieldReader
+from handoff_core.description_fields import FieldReader, read_yaml_mapping
 from handoff_core.errors import RobotError
-from handoff_core.gripper import GripperModel, Shape, load_gripper
+from handoff_core.gripper import GripperModel, load_gripper
+from handoff_core.gripper_description import Shape
 from handoff_core.transforms import make_pose, matrix_to_rpy, pose_from_xyz_rpy
 
 
@@ -107,13 +107,7 @@ def dh_forward(arm: ArmDescription, q: np.ndarray) -> np.ndarray:
 def load_arm_description(path: str | Path) -> ArmDescription:
     """Parse and validate an arm description file; RobotError names the file and field."""
     path = Path(path)
-    if not path.is_file():
-        raise RobotError(f"arm description {path} does not exist")
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise RobotError(f"{path}: not valid YAML: {exc}") from None
-    return _ArmParser(path).build(doc)
+    return _ArmParser(path).build(read_yaml_mapping(path, RobotError, "arm description"))
 
 
 def build_urdf(arm_yaml: str | Path, gripper_yaml: str | Path) -> str:

@@ -2,6 +2,18 @@
 
 All poses are read as {position: [x, y, z] m, rpy: [roll, pitch, yaw] rad} (fixed
 axes, R = Rz(yaw) Ry(pitch) Rx(roll)) and stored as 4x4 `X_W*` matrices.
+
+Frame ids. Every pose the graph receives (a ``header.frame_id``) names its frame in one
+convention, resolved by :meth:`Scene.resolve_pose`:
+
+- ``"world"``: the scene's world frame W;
+- ``"<arm>"`` or ``"<arm>_base"`` (e.g. ``"hander"``, ``"hander_base"``): the base frame
+  B of that arm of the scene;
+- ``""``: the default frame of the interface, which the interface documents (the
+  hander arm's base for an ObjectDescription, the requested arm's base for
+  PlanArmTrajectory's palm pose).
+
+Anything else is refused with a SceneError listing the accepted names.
 """
 
 from __future__ import annotations
@@ -18,6 +30,20 @@ from handoff_core.paths import config_path
 from handoff_core.transforms import angle_between, invert_pose, make_pose, rpy_to_matrix
 
 DEFAULT_SCENE = "scenes/handoff.yaml"
+WORLD_FRAME = "world"
+BASE_SUFFIX = "_base"
+
+
+def canonical_frame(frame_id: str, default: str) -> str:
+    """``"world"`` or ``"<arm>_base"`` for a frame id of the convention ('' is `default`).
+
+    Only the spelling is normalised (``"hander"`` -> ``"hander_base"``); whether the arm
+    exists is checked by :meth:`Scene.frame_pose`.
+    """
+    frame = frame_id or default
+    if frame == WORLD_FRAME or frame.endswith(BASE_SUFFIX):
+        return frame
+    return frame + BASE_SUFFIX
 
 
 def pose_from_dict(data: Any, what: str) -> np.ndarray:
@@ -76,12 +102,54 @@ class Scene:
     rest_yaw: float
     X_WO_handoff: np.ndarray
     path: Path
+    X_WO_final: np.ndarray | None = None
+    """`final.X_WO`: where the receiver places the object (thesis §1 step 5); None if absent."""
 
     def arm(self, name: str) -> ArmPlacement:
         """The named arm, or SceneError listing the arms of the scene."""
         if name not in self.arms:
             raise SceneError(f"scene {self.name!r} has no arm {name!r}; arms: {sorted(self.arms)}")
         return self.arms[name]
+
+    def frame_pose(self, frame_id: str, default: str, what: str = "frame_id") -> np.ndarray:
+        """`X_WF` of the frame F named `frame_id` (see the module docstring; '' is `default`).
+
+        Raises:
+            SceneError: naming `what` and the accepted frame ids.
+        """
+        frame = canonical_frame(frame_id, default)
+        if frame == WORLD_FRAME:
+            return np.eye(4)
+        arm = frame.removesuffix(BASE_SUFFIX)
+        if arm in self.arms:
+            return self.arms[arm].X_WB
+        accepted = ", ".join(f"'{a}' / '{a}{BASE_SUFFIX}'" for a in sorted(self.arms))
+        raise SceneError(
+            f"{what} {frame_id!r} is not '{WORLD_FRAME}', {accepted} or '' (here: {default!r})"
+        )
+
+    def resolve_pose(
+        self,
+        frame_id: str,
+        X_FA: np.ndarray,
+        target: str,
+        default: str = WORLD_FRAME,
+        what: str = "frame_id",
+    ) -> np.ndarray:
+        """`X_TA` of a pose `X_FA` given in frame F = `frame_id`, in frame T = `target`.
+
+        X_TA = X_WT^-1 X_WF X_FA; both frames follow the frame-id convention of the
+        module docstring, '' meaning `default`. Raises SceneError (naming `what`) for
+        a frame id outside the convention.
+        """
+        X_WF = self.frame_pose(frame_id, default, what)
+        X_WT = self.frame_pose(target, default, "target frame")
+        X = np.array(X_FA, dtype=float)
+        source, destination = canonical_frame(frame_id, default), canonical_frame(target, default)
+        if source == destination:
+            return X
+        X_WA = X if source == WORLD_FRAME else X_WF @ X
+        return X_WA if destination == WORLD_FRAME else invert_pose(X_WT) @ X_WA
 
     def object_pose_on_table(self, vertices_O: np.ndarray) -> np.ndarray:
         """`X_WO` of an object resting on the table top at the scene's xy and yaw.
@@ -144,6 +212,9 @@ def load_scene(path: str | Path = DEFAULT_SCENE) -> Scene:
             rest_yaw=float(rest.get("yaw", 0.0)),
             X_WO_handoff=pose_from_dict(data["handoff"]["X_WO"], "handoff.X_WO"),
             path=file,
+            X_WO_final=(
+                pose_from_dict(data["final"]["X_WO"], "final.X_WO") if "final" in data else None
+            ),
         )
     except SceneError:
         raise

@@ -11,7 +11,10 @@ definition::
     <definition of pkg/Type>
 
 Definitions are read from the ``share/<pkg>/{msg,srv,action}/`` folders of the
-prefixes on ``AMENT_PREFIX_PATH`` and then of ``sys.prefix`` (the virtualenv).
+install prefixes the caller gives and then of ``sys.prefix`` (the virtualenv, where the
+ROS wheels install their interfaces). The ROS side fills the prefixes from its
+environment (``handoff_ros.ament.ament_prefixes``: ``AMENT_PREFIX_PATH``); this module
+reads no environment variable.
 Types generated from services and actions have no ``.msg`` file; their
 definitions are built from the ``.srv`` / ``.action`` file:
 
@@ -29,7 +32,6 @@ No rclpy here: this module only reads files.
 from __future__ import annotations
 
 import json
-import os
 import re
 import sys
 from collections.abc import Iterator, Sequence
@@ -142,18 +144,16 @@ class InterfaceType:
         return f"{self.package}/{self.name}"
 
 
-def ament_prefixes(environ: dict[str, str] | None = None) -> list[Path]:
-    """The install prefixes to search: ``AMENT_PREFIX_PATH``, then ``sys.prefix``.
+def search_prefixes(prefixes: Sequence[Path | str] | None = None) -> list[Path]:
+    """The install prefixes to search: `prefixes` in order, then ``sys.prefix``.
 
-    ``sys.prefix`` comes last because the ROS wheels install their prefix into the
-    virtualenv, which a sourced workspace's ``AMENT_PREFIX_PATH`` may not list.
+    ``sys.prefix`` comes last (unless already listed) because the ROS wheels install
+    their prefix into the virtualenv, which a sourced workspace's prefix list may lack.
     """
-    env = os.environ if environ is None else environ
-    value = env.get("AMENT_PREFIX_PATH", "")
-    prefixes = [Path(p) for p in value.split(os.pathsep) if p]
-    if Path(sys.prefix) not in prefixes:
-        prefixes.append(Path(sys.prefix))
-    return prefixes
+    out = [Path(p) for p in (prefixes or ())]
+    if Path(sys.prefix) not in out:
+        out.append(Path(sys.prefix))
+    return out
 
 
 def _split_sections(text: str) -> list[str]:
@@ -191,11 +191,11 @@ def _with_newline(text: str) -> str:
 
 
 class MessageDefinitionResolver:
-    """Resolves and caches definitions of interface types found under ament prefixes."""
+    """Resolves and caches definitions of interface types found under install prefixes."""
 
     def __init__(self, prefixes: Sequence[Path | str] | None = None) -> None:
-        """Search ``prefixes`` (default: :func:`ament_prefixes`) in order."""
-        self.prefixes = [Path(p) for p in (prefixes if prefixes is not None else ament_prefixes())]
+        """Search `prefixes` in order, then ``sys.prefix`` (:func:`search_prefixes`)."""
+        self.prefixes = search_prefixes(prefixes)
         self._files: dict[tuple[str, str, str], Path | None] = {}
         self._texts: dict[InterfaceType, str] = {}
 
@@ -218,7 +218,7 @@ class MessageDefinitionResolver:
         if path is None:
             raise MessageDefinitionError(
                 f"no definition for {wanted}: share/{package}/{kind}/{stem}.{ext} is not under "
-                f"any of the prefixes {[str(p) for p in self.prefixes]} (set AMENT_PREFIX_PATH)"
+                f"any of the install prefixes {[str(p) for p in self.prefixes]}"
             )
         return path.read_text(encoding="utf-8")
 
@@ -399,9 +399,8 @@ def _default_resolver(prefixes: tuple[str, ...]) -> MessageDefinitionResolver:
 
 
 def resolver_for(prefixes: Sequence[Path | str] | None = None) -> MessageDefinitionResolver:
-    """A cached resolver for ``prefixes`` (default: the current :func:`ament_prefixes`)."""
-    chosen = prefixes if prefixes is not None else ament_prefixes()
-    return _default_resolver(tuple(str(p) for p in chosen))
+    """A cached resolver for `prefixes` (then ``sys.prefix``, see :func:`search_prefixes`)."""
+    return _default_resolver(tuple(str(p) for p in search_prefixes(prefixes)))
 
 
 def message_definition(type_name: str, prefixes: Sequence[Path | str] | None = None) -> str:

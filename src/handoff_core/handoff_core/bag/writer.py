@@ -50,6 +50,8 @@ SERIALIZATION_FORMAT = "cdr"
 SCHEMA_ENCODING = "ros2msg"
 PROFILE = "ros2"
 LIBRARY = "handoff_core.bag"
+DEFAULT_ROS_DISTRO = "jazzy"
+"""Written to the metadata when the caller names no distribution."""
 
 INFINITE_NS = (1 << 63) - 1
 """RMW_DURATION_INFINITE in nanoseconds; written as ``sec: 9223372036, nsec: 854775807``."""
@@ -291,9 +293,9 @@ class BagWriter:
             metadata_period: seconds between rewrites of ``metadata.yaml`` while recording.
             compression: chunk compression, ``"zstd"`` (rosbag2's default), ``"lz4"`` or
                 ``"none"``.
-            prefixes: install prefixes searched for message definitions (default:
-                ``AMENT_PREFIX_PATH``).
-            ros_distro: written to metadata (default: ``$ROS_DISTRO`` or ``"jazzy"``).
+            prefixes: install prefixes searched for message definitions, then
+                ``sys.prefix`` (a ROS process passes its ``AMENT_PREFIX_PATH`` prefixes).
+            ros_distro: written to metadata (default: ``"jazzy"``).
 
         Raises:
             BagError: the directory exists and is not empty, or an argument is invalid.
@@ -308,7 +310,7 @@ class BagWriter:
         self.chunk_size = int(chunk_size)
         self.flush_period = float(flush_period)
         self.metadata_period = float(metadata_period)
-        self.ros_distro = ros_distro or os.environ.get("ROS_DISTRO") or "jazzy"
+        self.ros_distro = ros_distro or DEFAULT_ROS_DISTRO
         self._resolver = resolver_for(prefixes)
         self._lock = threading.RLock()
         self._topics: dict[str, _Topic] = {}

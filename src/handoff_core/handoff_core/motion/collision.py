@@ -269,15 +269,30 @@ class CollisionChecker:
         gd = self._datas[mode]
         return not pin.computeCollisions(self.model, self.data, self.geometry, gd, q, True)
 
-    def collisions(self, q: np.ndarray, mode: CheckMode = CheckMode.EXACT) -> list[tuple[str, str]]:
-        """Every colliding active pair at q, as (link, link or obstacle) names."""
+    def colliding_pairs(self, q: np.ndarray, mode: CheckMode = CheckMode.EXACT) -> list[int]:
+        """Indices (into geometry.collisionPairs) of every colliding active pair at q."""
         gd = self._datas[mode]
         pin.computeCollisions(self.model, self.data, self.geometry, gd, np.asarray(q), False)
-        out = []
-        for p, cp in enumerate(self.geometry.collisionPairs):
-            if gd.activeCollisionPairs[p] and gd.collisionResults[p].isCollision():
-                out.append((self.labels[cp.first], self.labels[cp.second]))
-        return out
+        return [
+            p
+            for p in range(self.n_pairs)
+            if gd.activeCollisionPairs[p] and gd.collisionResults[p].isCollision()
+        ]
+
+    def collisions(self, q: np.ndarray, mode: CheckMode = CheckMode.EXACT) -> list[tuple[str, str]]:
+        """Every colliding active pair at q, as (link, link or obstacle) names."""
+        pairs = self.geometry.collisionPairs
+        return [
+            (self.labels[pairs[p].first], self.labels[pairs[p].second])
+            for p in self.colliding_pairs(q, mode)
+        ]
+
+    def deactivate(self, pairs: Sequence[int]) -> None:
+        """Leave these pairs out of every mode's checks from now on (e.g. the contacts a
+        motion starts in)."""
+        for gd in self._datas.values():
+            for p in pairs:
+                gd.deactivateCollisionPair(int(p))
 
     def describe(self, q: np.ndarray, mode: CheckMode = CheckMode.EXACT) -> str:
         """Human-readable list of the colliding pairs at q (empty string when none)."""

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from handoff_core.arm import ArmModel
+from handoff_core.results import RejectionCode
 
 TWO_PI = 2.0 * np.pi
 
@@ -34,13 +35,13 @@ def nearest_equivalent(
 class GoalCandidates:
     """Accepted goal configurations (best first) and why others were refused.
 
-    ik_solutions: distinct IK solutions found; rejected: (q, reason) of each refused one;
-    ik_reason: the IK failure text when no solution was found at all.
+    ik_solutions: distinct IK solutions found; rejected: (q, code, text) of each refused
+    one; ik_reason: the IK failure text when no solution was found at all.
     """
 
     accepted: list[np.ndarray] = field(default_factory=list)
     payloads: list[object] = field(default_factory=list)
-    rejected: list[tuple[np.ndarray, str]] = field(default_factory=list)
+    rejected: list[tuple[np.ndarray, RejectionCode, str]] = field(default_factory=list)
     ik_solutions: int = 0
     ik_reason: str = ""
 
@@ -49,7 +50,7 @@ def goal_candidates(
     arm: ArmModel,
     X_BG: np.ndarray,
     q_ref: np.ndarray,
-    accept: Callable[[np.ndarray], tuple[bool, str, object]],
+    accept: Callable[[np.ndarray], tuple[RejectionCode, str, object]],
     *,
     seeds: Sequence[np.ndarray] = (),
     max_accepted: int = 3,
@@ -58,7 +59,8 @@ def goal_candidates(
     distinct: float = 0.1,
     rng: np.random.Generator | None = None,
 ) -> GoalCandidates:
-    """IK solutions of X_BG (4, 4) accepted by `accept(q) -> (ok, reason, payload)`.
+    """IK solutions of X_BG (4, 4) accepted by `accept(q) -> (code, text, payload)`
+    (code NONE: accepted, with its payload; any other: refused, for that reason).
 
     The first attempt is seeded with q_ref and may use `restarts` random restarts; later
     attempts are seeded with `seeds`, then random configurations, with two restarts each.
@@ -85,14 +87,14 @@ def goal_candidates(
             continue
         seen.append(q)
         out.ik_solutions += 1
-        ok, reason, payload = accept(q)
-        if ok:
+        code, text, payload = accept(q)
+        if code is RejectionCode.NONE:
             out.accepted.append(q)
             out.payloads.append(payload)
             if len(out.accepted) >= max_accepted:
                 break
         else:
-            out.rejected.append((q, reason))
+            out.rejected.append((q, code, text))
     order = np.argsort([np.linalg.norm(q - q_ref) for q in out.accepted], kind="stable")
     out.accepted = [out.accepted[i] for i in order]
     out.payloads = [out.payloads[i] for i in order]

@@ -50,16 +50,20 @@ def seed_ompl(seed: int) -> None:
 
 @dataclass(frozen=True)
 class JointPlannerParams:
-    """planner: a key of PLANNERS; timeout [s] of the search; resolution [rad] of motion
-    checks; range [rad] of an RRT extension (0: OMPL's default, 20 % of the space extent);
-    simplify_timeout [s] for path simplification (0: no simplification)."""
+    """Settings of one OMPL search (`validate()` raises PlanningError when out of range)."""
 
     planner: str = "RRTConnect"
+    """A key of PLANNERS."""
     timeout: float = 1.0
+    """Time limit of the search [s]."""
     resolution: float = 0.02
+    """Joint step of the motion checks [rad]."""
     range: float = 0.0
+    """Length of an RRT extension [rad] (0: OMPL's default, 20 % of the space extent)."""
     simplify_timeout: float = 0.1
+    """Time for path simplification [s] (0: no simplification)."""
     seed: int = 0
+    """Seed of OMPL's process-global generator (effective once, see `seed_ompl`)."""
 
     def validate(self) -> None:
         if self.planner not in PLANNERS:

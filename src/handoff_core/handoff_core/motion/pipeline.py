@@ -13,14 +13,17 @@
    simplification;
 3. TOPP-RA time parameterization of the transit and of the approach (each rest to rest,
    the approach slowed to `approach_velocity_scale` of the limits);
-4. a dense collision check of the sampled trajectory (exact geometry for the transit,
-   approach rules for the approach); a spline that cuts a corner into an obstacle is
-   replaced by the exact polyline (stopping at its waypoints) before giving up.
+4. a dense collision check of the timed trajectory, the same cubic curve the simulator
+   executes (`trajectory`, eq 1): exact geometry for the transit, approach rules for the
+   approach; a spline that cuts a corner into an obstacle is replaced by the exact
+   polyline (stopping at its waypoints) before giving up; then the joint limits.
 
-`plan_to_joints` is steps 2-4 to a joint goal. `plan_ranked_grasps` tries grasps in rank
-order and keeps each failure's reason. Bad input raises PlanningError (or another
-HandoffError); an infeasible request returns a MotionResult with success=False and a
-`reason` code from `Failure`.
+`plan_to_joints` is steps 2-4 to a joint goal. `plan_cartesian` moves the palm along a
+straight line from where it is (a lift, a retreat, the straight parts of carry and
+release): the Cartesian path of step 1, the timing of step 3 and the check of step 4.
+`plan_ranked_grasps` tries grasps in rank order and keeps each attempt's outcome. Bad
+input raises PlanningError (or another HandoffError); an infeasible request returns a
+MotionResult with success=False, a `RejectionCode` and a text for people.
 """
 
 from __future__ import annotations
@@ -33,8 +36,8 @@ import numpy as np
 import trimesh
 
 from handoff_core.arm import ArmModel, load_arm
-from handoff_core.errors import HandoffError, PlanningError
-from handoff_core.gripper import load_gripper
+from handoff_core.errors import HandoffError, PlanningError, TrajectoryError
+from handoff_core.gripper import GripperModel, load_gripper
 from handoff_core.motion.approach import cartesian_path, pre_grasp_pose
 from handoff_core.motion.collision import (
     ArmGeometry,
@@ -47,28 +50,45 @@ from handoff_core.motion.collision import (
 )
 from handoff_core.motion.goals import goal_candidates
 from handoff_core.motion.joint_planner import plan_joint_path
+from handoff_core.motion.limits import JointLimits
 from handoff_core.motion.timing import time_parameterize
-from handoff_core.motion.trajectory import concatenate, dense_collision_check, limit_report
+from handoff_core.motion.trajectory import Trajectory, concatenate, dense_collision_check
 from handoff_core.motion.types import (
-    Failure,
     GraspAttempt,
     MotionParams,
     MotionResult,
     RankedResult,
     WorldState,
 )
+from handoff_core.results import RejectionCode
 from handoff_core.robot_description import load_arm_description
 from handoff_core.scene import Scene
 from handoff_core.transforms import invert_pose
 
-START_TOLERANCE = 1e-3
+MEASURED_LIMIT_SLACK = 1e-3
 """A measured start configuration may lie this far [rad] outside the joint limits (it is
-clipped); farther is an error."""
+clipped to them); farther is an error."""
+TRANSIT = "transit"
+"""The segment of free motion from the OMPL path."""
+
+
+@dataclass(frozen=True)
+class _Piece:
+    """One rest-to-rest part of a trajectory: joint waypoints (K, n) [rad], its segment
+    name, the mode its timed curve is checked in, the fraction of the (scaled) limits it
+    may use and its shortest duration [s]."""
+
+    waypoints: np.ndarray
+    segment: str
+    mode: CheckMode = CheckMode.EXACT
+    scale: float = 1.0
+    min_duration: float = 0.0
 
 
 @dataclass
 class ArmEntry:
-    """One arm of the scene as the planner sees it."""
+    """One arm of the scene as the planner sees it: `geometry` with the fingers open;
+    `gripper` (None: the fingers are always modelled open) for other finger postures."""
 
     name: str
     X_WB: np.ndarray
@@ -77,10 +97,19 @@ class ArmEntry:
     geometry: ArmGeometry
     velocity_limit: np.ndarray
     acceleration_limit: np.ndarray
+    gripper: GripperModel | None = None
 
     @property
     def joint_names(self) -> list[str]:
         return self.kinematics.joint_names
+
+    @property
+    def limits(self) -> JointLimits:
+        """Position (URDF), velocity and acceleration (robot description) limits."""
+        k = self.kinematics
+        return JointLimits(
+            k.joint_names, k.lower, k.upper, self.velocity_limit, self.acceleration_limit
+        )
 
 
 class MotionPlanner:
@@ -92,6 +121,7 @@ class MotionPlanner:
         self.arms = arms
         self.params = params
         self._mesh_cache: dict[int, tuple[trimesh.Trimesh, object]] = {}
+        self._hand_cache: dict[tuple[str, bytes], ArmGeometry] = {}
 
     @classmethod
     def from_scene(cls, scene: Scene, params: MotionParams | None = None) -> MotionPlanner:
@@ -123,6 +153,7 @@ class MotionPlanner:
                 geometry,
                 desc.velocity_limits,
                 desc.acceleration_limits,
+                gripper,
             )
         return cls(scene, arms, params or MotionParams())
 
@@ -170,7 +201,8 @@ class MotionPlanner:
         q = np.asarray(q, dtype=float)
         lo, hi = entry.kinematics.lower, entry.kinematics.upper
         if q.shape == (entry.kinematics.nq,) and np.all(np.isfinite(q)):
-            inside = np.all(q >= lo - START_TOLERANCE) and np.all(q <= hi + START_TOLERANCE)
+            slack = MEASURED_LIMIT_SLACK
+            inside = np.all(q >= lo - slack) and np.all(q <= hi + slack)
             if inside:
                 q = np.clip(q, lo, hi)
         return self.check_joints(arm, q, "start configuration")
@@ -187,6 +219,35 @@ class MotionPlanner:
 
     # ----------------------------------------------------------------- collision scene
 
+    def geometry(self, arm: str, q_fingers: np.ndarray | None = None) -> ArmGeometry:
+        """The arm's collision geometry with its fingers locked at q_fingers (nj,) [rad]
+        (clipped to the gripper's limits; None: open). Postures are cached to 0.1 mrad."""
+        entry = self.arm(arm)
+        gripper = entry.gripper
+        if q_fingers is None or gripper is None:
+            return entry.geometry
+        q = np.asarray(q_fingers, dtype=float).reshape(-1)
+        if q.shape != (len(gripper.joint_names),) or not np.all(np.isfinite(q)):
+            raise PlanningError(
+                f"arm {arm!r}: finger positions need {len(gripper.joint_names)} finite values "
+                f"({', '.join(gripper.joint_names)}), got {q.size}"
+            )
+        q = np.round(np.clip(q, gripper.joint_lower, gripper.joint_upper), 4)
+        if np.allclose(q, gripper.q_open, atol=1e-4):
+            return entry.geometry
+        key = (arm, q.tobytes())
+        if key not in self._hand_cache:
+            if len(self._hand_cache) >= 16:
+                self._hand_cache.pop(next(iter(self._hand_cache)))
+            self._hand_cache[key] = load_arm_geometry(
+                entry.geometry.source,
+                entry.joint_names,
+                gripper.palm_link,
+                dict(zip(gripper.joint_names, q, strict=True)),
+                [link for link in gripper.link_names if link != gripper.palm_link],
+            )
+        return self._hand_cache[key]
+
     def _object_geometry(self, mesh: trimesh.Trimesh):
         key = id(mesh)
         hit = self._mesh_cache.get(key)
@@ -196,7 +257,8 @@ class MotionPlanner:
         return hit[1]
 
     def obstacles(self, arm: str, world: WorldState) -> list[Obstacle]:
-        """Table, object and the other arms at their current joints, in arm's base frame B."""
+        """Table, object and the other arms at their current joints and finger postures,
+        in arm's base frame B."""
         entry = self.arm(arm)
         X_BW = invert_pose(entry.X_WB)
         table = self.scene.table
@@ -209,15 +271,17 @@ class MotionPlanner:
                 continue
             q = world.arm_positions.get(other, e.home)
             q = self.check_joints(other, q, f"configuration of arm {other!r}")
-            out += e.geometry.as_obstacles(q, X_BW @ e.X_WB, other)
+            hand = self.geometry(other, world.finger_positions.get(other))
+            out += hand.as_obstacles(q, X_BW @ e.X_WB, other)
         return out
 
-    def checker(self, arm: str, world: WorldState) -> CollisionChecker:
-        """The collision checker of `arm` in `world` (module collision)."""
+    def checker(self, arm: str, world: WorldState, ignore: Sequence[str] = ()) -> CollisionChecker:
+        """The collision checker of `arm` in `world` (module collision), without the
+        obstacles whose kind is in `ignore` ("table", "object", "arm")."""
         p = self.params
         return CollisionChecker(
-            self.arm(arm).geometry,
-            self.obstacles(arm, world),
+            self.geometry(arm, world.finger_positions.get(arm)),
+            [ob for ob in self.obstacles(arm, world) if ob.kind not in ignore],
             padding=p.padding,
             self_padding=p.self_padding,
             contact_tolerance=p.contact_tolerance,
@@ -238,7 +302,7 @@ class MotionPlanner:
         if not checker.is_valid(q_goal, CheckMode.EXACT):
             return MotionResult(
                 False,
-                Failure.GOAL_COLLISION,
+                RejectionCode.GOAL_COLLISION,
                 f"goal configuration collides: {checker.describe(q_goal)}",
                 stage_seconds={"ik": 0.0},
             )
@@ -277,40 +341,35 @@ class MotionPlanner:
         if not grasp_ik.success:
             return MotionResult(
                 False,
-                Failure.NO_IK,
+                RejectionCode.NO_IK,
                 f"no IK solution for the palm pose: {grasp_ik.reason}",
                 stage_seconds={"ik": time.perf_counter() - t0},
             )
         if d > 0:
             X_target = pre_grasp_pose(X_BG, d)
 
-            def accept(q: np.ndarray) -> tuple[bool, str, object]:
+            def accept(q: np.ndarray) -> tuple[RejectionCode, str, object]:
                 if not checker.is_valid(q, CheckMode.EXACT):
-                    return False, f"pre-grasp collides: {checker.describe(q)}", None
-                approach = cartesian_path(
-                    kin,
-                    q,
-                    X_BG,
-                    step=p.approach_step,
-                    rotation_step=p.approach_rotation_step,
-                    max_joint_step=p.approach_max_joint_step,
-                )
+                    text = f"pre-grasp collides: {checker.describe(q)}"
+                    return RejectionCode.GOAL_COLLISION, text, None
+                approach = self._straight_path(kin, q, X_BG)
                 if not approach.success:
-                    return False, f"approach: {approach.reason}", None
+                    return RejectionCode.APPROACH_IK, f"approach: {approach.reason}", None
                 bad = checker.first_invalid(approach.q, p.dense_resolution, CheckMode.APPROACH)
                 if bad is not None:
                     q_bad = approach.q[min(bad + 1, len(approach.q) - 1)]
                     where = checker.describe(q_bad, CheckMode.APPROACH) or "between waypoints"
-                    return False, f"collision on approach: {where}", None
-                return True, "", approach.q
+                    return RejectionCode.APPROACH_COLLISION, f"collision on approach: {where}", None
+                return RejectionCode.NONE, "", approach.q
 
         else:
             X_target = X_BG
 
-            def accept(q: np.ndarray) -> tuple[bool, str, object]:
+            def accept(q: np.ndarray) -> tuple[RejectionCode, str, object]:
                 if not checker.is_valid(q, CheckMode.EXACT):
-                    return False, f"goal collides: {checker.describe(q)}", None
-                return True, "", None
+                    text = f"goal collides: {checker.describe(q)}"
+                    return RejectionCode.GOAL_COLLISION, text, None
+                return RejectionCode.NONE, "", None
 
         found = goal_candidates(
             kin,
@@ -329,25 +388,111 @@ class MotionPlanner:
                 what = f"pre-grasp ({d:.3f} m back from the grasp)" if d > 0 else "palm pose"
                 return MotionResult(
                     False,
-                    Failure.NO_IK,
+                    RejectionCode.NO_IK,
                     f"no IK solution for the {what}: {found.ik_reason}",
                     stage_seconds=stages,
                 )
-            reasons = [r for _, r in found.rejected]
-            if any(r.startswith("collision on approach") for r in reasons):
-                code = Failure.APPROACH_COLLISION
-            elif any(r.startswith("approach:") for r in reasons):
-                code = Failure.APPROACH_IK
-            else:
-                code = Failure.GOAL_COLLISION
-            unique = list(dict.fromkeys(reasons))
+            codes = {code for _, code, _ in found.rejected}
+            # the reason that got furthest decides: the approach collided, it had no
+            # continuous IK, or already its start collided
+            code = next(
+                c
+                for c in (
+                    RejectionCode.APPROACH_COLLISION,
+                    RejectionCode.APPROACH_IK,
+                    RejectionCode.GOAL_COLLISION,
+                )
+                if c in codes
+            )
+            unique = list(dict.fromkeys(text for _, _, text in found.rejected))
             return MotionResult(
                 False,
                 code,
                 f"{found.ik_solutions} IK solutions, none usable: " + "; ".join(unique[:3]),
                 stage_seconds=stages,
             )
-        return self._plan(arm, checker, q_start, found.accepted, found.payloads, stages)
+        return self._plan(arm, checker, q_start, found.accepted, found.payloads, stages, d)
+
+    def plan_cartesian(
+        self,
+        arm: str,
+        X_BG_goal: np.ndarray,
+        world: WorldState | None = None,
+        *,
+        speed: float = 0.0,
+        segment: str = "cartesian",
+        mode: CheckMode = CheckMode.APPROACH,
+        ignore: Sequence[str] = (),
+        keep_start_contacts: bool = True,
+    ) -> MotionResult:
+        """Straight palm motion from the current palm pose to X_BG_goal (4, 4) in B.
+
+        For a lift, a retreat, the straight parts of carry and release. The palm moves
+        along the line (position linear, rotation along the geodesic; IK every
+        approach_step, `approach.cartesian_path`), timed by TOPP-RA rest to rest at
+        approach_velocity_scale of the limits and a mean palm speed of at most `speed`
+        [m/s] (0: the joint limits only), then densely checked in `mode` (APPROACH: the
+        object may be touched within the tolerances) against the obstacles of `world`
+        whose kind is not in `ignore`. An object the arm holds is left out of `world`.
+        The trajectory is one segment named `segment`.
+
+        Such a move starts where the arm is, often in contact (fingertips on the table
+        after a grasp): with `keep_start_contacts` the pairs colliding at the start are
+        left out of this move's check (named in the message), every other pair is
+        checked; without it a start in collision is refused.
+
+        Codes: START_COLLISION, CARTESIAN_IK (no IK-continuous line), TIMING,
+        TRAJECTORY_COLLISION (the timed line collides).
+        """
+        world = world or self.home_world()
+        X_BG_goal = self._check_pose(X_BG_goal)
+        speed = float(speed)
+        if not np.isfinite(speed) or speed < 0:
+            raise PlanningError(f"palm speed must be >= 0 m/s, got {speed}")
+        if segment == TRANSIT:
+            raise PlanningError(f"segment name {TRANSIT!r} is reserved for free motion")
+        entry = self.arm(arm)
+        q_start = self._start(arm, world)
+        checker = self.checker(arm, world, ignore)
+        t0 = time.perf_counter()
+        unchecked = ""
+        if not checker.is_valid(q_start, mode):
+            contacts = checker.describe(q_start, mode)
+            if not keep_start_contacts:
+                return MotionResult(
+                    False,
+                    RejectionCode.START_COLLISION,
+                    f"start configuration collides: {contacts}",
+                    stage_seconds={"ik": time.perf_counter() - t0},
+                )
+            checker.deactivate(checker.colliding_pairs(q_start, mode))
+            unchecked = f"; not checked (in contact at the start): {contacts}"
+        path = self._straight_path(entry.kinematics, q_start, X_BG_goal)
+        stages = {"ik": time.perf_counter() - t0}
+        if not path.success:
+            return MotionResult(
+                False,
+                RejectionCode.CARTESIAN_IK,
+                f"no straight palm motion: {path.reason}",
+                stage_seconds=stages,
+            )
+        p_0 = entry.kinematics.fk(q_start)[:3, 3]
+        distance = float(np.linalg.norm(X_BG_goal[:3, 3] - p_0))
+        piece = _Piece(
+            path.q,
+            segment,
+            mode,
+            self.params.approach_velocity_scale,
+            distance / speed if speed > 0 else 0.0,
+        )
+        trajectory, code, text = self._timed_and_checked(arm, checker, [piece], stages)
+        if trajectory is None:
+            return MotionResult(False, code, text, None, path.q[-1], stages)
+        message = (
+            f"planned {trajectory.duration:.2f} s straight palm motion of "
+            f"{100 * distance:.1f} cm ({len(path.q) - 1} steps){unchecked}"
+        )
+        return MotionResult(True, RejectionCode.NONE, message, trajectory, path.q[-1], stages)
 
     def plan_ranked_grasps(
         self,
@@ -362,8 +507,8 @@ class MotionPlanner:
         """Try the grasps X_OG (best first) on the object at X_BO (arm's base frame).
 
         Each grasp becomes X_BG = X_BO X_OG; invalid grasp poses count as failed attempts
-        (their reason kept), not as errors. seeds[i]: IK hint of grasp i, or None (hints
-        of the wrong size or outside the limits are ignored).
+        (code INVALID_GOAL, the error's text kept), not as errors. seeds[i]: IK hint of
+        grasp i, or None (hints of the wrong size or outside the limits are ignored).
         """
         X_BO = self._check_pose(X_BO)
         attempts: list[GraspAttempt] = []
@@ -376,13 +521,14 @@ class MotionPlanner:
                     hint = self.check_joints(arm, hint, "IK hint")
                 except HandoffError:
                     hint = None  # a stale or foreign hint is only a lost shortcut
+            t0 = time.perf_counter()
             try:
                 result = self.plan_to_pose(
                     arm, X_BG, world, approach_distance, [] if hint is None else [hint]
                 )
             except HandoffError as exc:
-                result = MotionResult(False, "invalid", str(exc))
-            attempts.append(GraspAttempt(i + 1, X_BG, result))
+                result = MotionResult(False, RejectionCode.INVALID_GOAL, str(exc))
+            attempts.append(GraspAttempt(i + 1, X_BG, result, time.perf_counter() - t0))
             if result.success and chosen < 0:
                 chosen = i
                 if stop_at_first:
@@ -390,6 +536,83 @@ class MotionPlanner:
         return RankedResult(chosen, attempts)
 
     # ----------------------------------------------------------------- core
+
+    def _straight_path(self, kin: ArmModel, q_start: np.ndarray, X_BG_goal: np.ndarray):
+        """The IK-interpolated straight palm line of the approach and of `plan_cartesian`."""
+        p = self.params
+        return cartesian_path(
+            kin,
+            q_start,
+            X_BG_goal,
+            step=p.approach_step,
+            rotation_step=p.approach_rotation_step,
+            max_joint_step=p.approach_max_joint_step,
+        )
+
+    def _timed_and_checked(
+        self,
+        arm: str,
+        checker: CollisionChecker,
+        pieces: list[_Piece],
+        stages: dict[str, float],
+    ) -> tuple[Trajectory | None, RejectionCode, str]:
+        """Steps 3-4: time every piece (TOPP-RA, rest to rest), join them, check the
+        joined trajectory densely and against the limits.
+
+        A smooth timing that fails the dense check is retried on the exact polylines.
+        Returns (trajectory, NONE, "") or (None, code, text).
+        """
+        entry = self.arm(arm)
+        p = self.params
+        v = entry.velocity_limit * p.velocity_scale
+        a = entry.acceleration_limit * p.acceleration_scale
+
+        # the padding is the planner's margin; the trajectory must only not collide
+        modes = {piece.segment: piece.mode for piece in pieces}
+
+        def is_valid(q: np.ndarray, segment: str) -> bool:
+            return checker.is_valid(q, modes.get(segment, CheckMode.EXACT))
+
+        failure = ""
+        stages.setdefault("timing", 0.0)
+        stages.setdefault("check", 0.0)
+        for smooth in (True, False):
+            t0 = time.perf_counter()
+            try:
+                candidate = concatenate(
+                    [
+                        time_parameterize(
+                            piece.waypoints,
+                            entry.joint_names,
+                            v * piece.scale,
+                            a * piece.scale,
+                            dt=p.trajectory_dt,
+                            smooth=smooth,
+                            segment=piece.segment,
+                            min_duration=piece.min_duration,
+                        )
+                        for piece in pieces
+                    ]
+                )
+            except PlanningError as exc:
+                stages["timing"] += time.perf_counter() - t0
+                return None, RejectionCode.TIMING, str(exc)
+            t1 = time.perf_counter()
+            stages["timing"] += t1 - t0
+            hit = dense_collision_check(candidate, is_valid, p.dense_resolution)
+            stages["check"] += time.perf_counter() - t1
+            if hit is None:
+                break
+            t_hit, seg = hit
+            where = checker.describe(candidate.position_at(t_hit), CheckMode.EXACT) or "margin"
+            failure = f"the {seg} segment collides at t = {t_hit:.2f} s: {where}"
+        else:
+            return None, RejectionCode.TRAJECTORY_COLLISION, failure
+        try:
+            entry.limits.check(candidate)
+        except TrajectoryError as exc:
+            return None, RejectionCode.TIMING, f"time parameterization exceeds the limits: {exc}"
+        return candidate, RejectionCode.NONE, ""
 
     def _plan(
         self,
@@ -399,13 +622,14 @@ class MotionPlanner:
         goals: list[np.ndarray],
         approaches: list[object],
         stages: dict[str, float],
+        approach_distance: float = 0.0,
     ) -> MotionResult:
         entry = self.arm(arm)
         p = self.params
         if not checker.is_valid(q_start, CheckMode.EXACT):
             return MotionResult(
                 False,
-                Failure.START_COLLISION,
+                RejectionCode.START_COLLISION,
                 f"start configuration collides: {checker.describe(q_start)}",
                 stage_seconds=stages,
             )
@@ -429,89 +653,21 @@ class MotionPlanner:
         if not path.success:
             return MotionResult(
                 False,
-                Failure.PLANNING_TIMEOUT,
+                RejectionCode.PLANNING_TIMEOUT,
                 path.reason,
                 stage_seconds=stages,
                 planning_seconds=path.planning_seconds,
             )
         approach = approaches[path.goal_index]
         q_goal = approach[-1] if approach is not None else goals[path.goal_index]
-        t0 = time.perf_counter()
-        v = entry.velocity_limit * p.velocity_scale
-        a = entry.acceleration_limit * p.acceleration_scale
-
-        def is_valid(q: np.ndarray, segment: str) -> bool:
-            # the padding is the planner's margin; the trajectory must only not collide
-            exact = CheckMode.APPROACH if segment == "approach" else CheckMode.EXACT
-            return checker.is_valid(q, exact)
-
-        trajectory = None
-        failure = ""
-        for smooth in (True, False):
-            try:
-                parts = [
-                    time_parameterize(
-                        path.path, entry.joint_names, v, a, dt=p.trajectory_dt, smooth=smooth
-                    )
-                ]
-                if approach is not None:
-                    s = p.approach_velocity_scale
-                    parts.append(
-                        time_parameterize(
-                            approach,
-                            entry.joint_names,
-                            v * s,
-                            a * s,
-                            dt=p.trajectory_dt,
-                            smooth=smooth,
-                            segment="approach",
-                        )
-                    )
-                candidate = concatenate(parts)
-            except PlanningError as exc:
-                stages["timing"] = time.perf_counter() - t0
-                return MotionResult(
-                    False, Failure.TIMING, str(exc), None, q_goal, stages, path.planning_seconds
-                )
-            stages["timing"] = time.perf_counter() - t0
-            t1 = time.perf_counter()
-            hit = dense_collision_check(candidate, is_valid, p.dense_resolution)
-            stages["check"] = stages.get("check", 0.0) + time.perf_counter() - t1
-            if hit is None:
-                trajectory = candidate
-                break
-            t_hit, seg = hit
-            failure = (
-                f"the {seg} segment collides at t = {t_hit:.2f} s: "
-                f"{checker.describe(candidate.position_at(t_hit), CheckMode.EXACT) or 'margin'}"
-            )
+        pieces = [_Piece(path.path, TRANSIT)]
+        if approach is not None:
+            slowest = approach_distance / p.approach_speed if p.approach_speed > 0 else 0.0
+            scale = p.approach_velocity_scale
+            pieces.append(_Piece(approach, "approach", CheckMode.APPROACH, scale, slowest))
+        trajectory, code, text = self._timed_and_checked(arm, checker, pieces, stages)
         if trajectory is None:
-            return MotionResult(
-                False,
-                Failure.TRAJECTORY_COLLISION,
-                failure,
-                None,
-                q_goal,
-                stages,
-                path.planning_seconds,
-            )
-        limits = limit_report(
-            trajectory,
-            entry.kinematics.lower,
-            entry.kinematics.upper,
-            entry.velocity_limit,
-            entry.acceleration_limit,
-        )
-        if not limits.ok(1e-6):
-            return MotionResult(
-                False,
-                Failure.TIMING,
-                f"time parameterization exceeds the limits: {limits}",
-                None,
-                q_goal,
-                stages,
-                path.planning_seconds,
-            )
+            return MotionResult(False, code, text, None, q_goal, stages, path.planning_seconds)
         relaxed = " (without padding)" if mode is CheckMode.EXACT else ""
         message = (
             f"planned {trajectory.duration:.2f} s trajectory{relaxed}: "
@@ -519,4 +675,6 @@ class MotionPlanner:
             + (f" + {len(approach) - 1}-step approach" if approach is not None else "")
             + f", OMPL {1e3 * path.planning_seconds:.0f} ms"
         )
-        return MotionResult(True, "", message, trajectory, q_goal, stages, path.planning_seconds)
+        return MotionResult(
+            True, RejectionCode.NONE, message, trajectory, q_goal, stages, path.planning_seconds
+        )

@@ -6,7 +6,11 @@ path has only two waypoints. TOPP-RA (Pham and Pham 2018, the `toppra` package) 
 the fastest s(t) with |q_dot_j| <= v_j and |q_ddot_j| <= a_j at its grid points, at rest
 at both ends. Between grid points the limits can be exceeded by a few percent, so the
 result is sampled finely, and uniformly slowed down (t -> c t, velocities / c,
-accelerations / c^2) until every sample is within the limits.
+accelerations / c^2) until every sample is within the limits; `min_duration` slows it
+down the same way when it would be shorter (e.g. a palm speed cap on a straight line).
+The output is sampled every `dt` with TOPP-RA's exact velocities, which the
+trajectory's cubic Hermite interpolation (module `trajectory`, eq 1) reproduces at every
+sample.
 """
 
 from __future__ import annotations
@@ -44,12 +48,14 @@ def time_parameterize(
     smooth: bool = True,
     grid_points: int = 100,
     segment: str = "transit",
+    min_duration: float = 0.0,
 ) -> Trajectory:
     """Rest-to-rest trajectory through waypoints (K, n) [rad], sampled every dt [s].
 
     velocity_limit [rad/s], acceleration_limit [rad/s^2]: (n,) positive. smooth=False
     parameterizes each straight piece of the polyline on its own (stopping at every
-    waypoint), which follows the waypoints' polyline exactly.
+    waypoint), which follows the waypoints' polyline exactly. min_duration [s]: the
+    whole trajectory lasts at least this long (uniformly slowed down).
     """
     wp = _remove_duplicates(np.asarray(waypoints, dtype=float))
     n = len(joint_names)
@@ -61,9 +67,11 @@ def time_parameterize(
         raise PlanningError("velocity and acceleration limits must be positive, one per joint")
     if dt <= 0:
         raise PlanningError("trajectory dt must be > 0")
+    if not min_duration >= 0:
+        raise PlanningError(f"min_duration must be >= 0 s, got {min_duration}")
     if len(wp) == 1:
         z = np.zeros((1, n))
-        return Trajectory(list(joint_names), np.zeros(1), wp.copy(), z, z.copy(), [])
+        return Trajectory(list(joint_names), np.zeros(1), wp.copy(), z, z.copy(), [(segment, 0, 0)])
     if not smooth and len(wp) > 2:
         parts = [
             time_parameterize(
@@ -72,13 +80,14 @@ def time_parameterize(
             for k in range(len(wp) - 1)
         ]
         out = concatenate(parts)
+        c = max(1.0, min_duration / out.duration)
         return Trajectory(
             out.joint_names,
-            out.times,
+            out.times * c,
             out.positions,
-            out.velocities,
-            out.accelerations,
-            [(segment, 0.0, out.duration)],
+            out.velocities / c,
+            out.accelerations / c**2,
+            [(segment, 0.0, out.duration * c)],
         )
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(wp, axis=0), axis=1))])
     path = toppra.SplineInterpolator(s, wp) if len(wp) > 2 else _line(s, wp)
@@ -97,7 +106,7 @@ def time_parameterize(
     fine = np.linspace(0.0, duration, max(50, int(duration * _FINE_SAMPLES_PER_SECOND)))
     ratio_v = np.max(np.abs(result(fine, 1)) / v)
     ratio_a = np.max(np.abs(result(fine, 2)) / a)
-    c = max(1.0, ratio_v, np.sqrt(ratio_a)) * (1.0 + 1e-3)
+    c = max(max(1.0, ratio_v, np.sqrt(ratio_a)) * (1.0 + 1e-3), min_duration / duration)
     steps = max(1, int(np.ceil(duration * c / dt)))
     t_out = np.linspace(0.0, duration * c, steps + 1)
     t_in = t_out / c

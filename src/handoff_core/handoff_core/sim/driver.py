@@ -25,16 +25,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from handoff_core.errors import HandoffError
+from handoff_core.errors import HandoffError, TrajectoryError
+from handoff_core.motion.trajectory import Trajectory
 from handoff_core.objects import GraspObject
 from handoff_core.scene import Scene
 from handoff_core.sim.gripper import GripperReport
 from handoff_core.sim.robot import JointStateSnapshot
-from handoff_core.sim.trajectory import Trajectory, TrajectoryError
 from handoff_core.sim.world import SimParams, SimWorld
-
-START_TOLERANCE = 0.05
-"""Largest gap [rad] between the arm and a trajectory point given at t = 0."""
 
 
 @dataclass(frozen=True)
@@ -127,12 +124,7 @@ class SimDriver:
         def start(world: SimWorld) -> None:
             unit = world.unit(arm)
             try:
-                trajectory.validate(unit.arm.limits)
-                idx = [unit.arm.arm_joint_names.index(n) for n in trajectory.joint_names]
-                lim = unit.arm.limits.subset(trajectory.joint_names)
-                q_now = np.clip(unit.arm.arm_positions()[idx], lim.lower, lim.upper)
-                plan = trajectory.with_start(q_now, START_TOLERANCE)
-                plan.validate(unit.arm.limits)  # includes the move from the current state
+                plan = unit.executor.prepare(trajectory)
             except TrajectoryError as exc:
                 self._emit(world, arm, "trajectory", False, f"refused: {exc}")
                 raise

@@ -1,10 +1,16 @@
 """Executes a `Trajectory` on a `SimArm` step by step and measures how well it was tracked.
 
-Every physics step the arm's position motors get the trajectory's q(t) and dq(t) as
-targets (joints the trajectory does not name hold their last targets). After the last
-point the final targets are held for up to `settle_time` [s] while the arm settles; the
-execution then ends with the final tracking error max_j |q_j(T) - q_j| [rad] and the
-largest error seen while moving. It succeeds when the final error is within `tolerance`.
+`prepare` makes a trajectory executable from the arm's current state: it checks it
+against the arm's limits, prepends the current positions when it starts later than
+t = 0 or refuses a first point farther than START_GAP_TOLERANCE from them
+(`Trajectory.with_start`), and checks the result again. Every physics step the arm's
+position motors then get the trajectory's q(t) and dq(t) as targets, the trajectory's
+one interpolation (`handoff_core.motion.trajectory`, eq 1: the curve the motion
+planner checked), and joints the trajectory does not name hold their last targets.
+After the last point the final targets are held for up to `settle_time` [s] while the
+arm settles; the execution then ends with the final tracking error
+max_j |q_j(T) - q_j| [rad] and the largest error seen while moving. It succeeds when the
+final error is within `tolerance`.
 """
 
 from __future__ import annotations
@@ -13,10 +19,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from handoff_core.sim.trajectory import Trajectory
+from handoff_core.motion.trajectory import Trajectory
 
 DEFAULT_TOLERANCE = 0.01
 """Final tracking error [rad] below which an execution counts as successful."""
+START_GAP_TOLERANCE = 0.05
+"""Largest gap [rad] between the arm's current positions and a trajectory's first point
+given at t = 0 (a larger one would make the arm jump: the trajectory is refused)."""
 
 
 @dataclass(frozen=True)
@@ -47,8 +56,23 @@ class TrajectoryExecutor:
     def busy(self) -> bool:
         return self.trajectory is not None
 
+    def prepare(self, trajectory: Trajectory) -> Trajectory:
+        """`trajectory` as it will run from the arm's current state (module docstring).
+
+        Raises TrajectoryError naming the problem; nothing is commanded.
+        """
+        limits = self.arm.limits
+        limits.check(trajectory)
+        idx = [self.arm.arm_joint_names.index(n) for n in trajectory.joint_names]
+        lim = limits.subset(trajectory.joint_names)
+        q_now = np.clip(self.arm.arm_positions()[idx], lim.lower, lim.upper)
+        plan = trajectory.with_start(q_now, START_GAP_TOLERANCE)
+        limits.check(plan)  # includes the move from the current state
+        return plan
+
     def start(self, trajectory: Trajectory) -> None:
-        """Begin executing (replaces a running trajectory); the arm is commanded at once."""
+        """Begin executing a prepared trajectory (replaces a running one); the arm is
+        commanded at once."""
         self.trajectory = trajectory
         self._idx = [self.arm.arm_joint_names.index(n) for n in trajectory.joint_names]
         self._t = 0.0

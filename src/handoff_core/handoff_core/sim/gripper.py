@@ -180,20 +180,15 @@ class GripperController:
         w = self.params.closing_speed
         for f in range(len(self._prox)):
             rate = w if self._blocked[f] else self.geometry.free_coupling[f] * w
-            self.client.setJointMotorControl2(
-                self.arm.id,
-                self._prox[f],
-                self.client.VELOCITY_CONTROL,
-                targetVelocity=w,
-                force=float(tau_p[f]),
-            )
-            self.client.setJointMotorControl2(
-                self.arm.id,
-                self._dist[f],
-                self.client.VELOCITY_CONTROL,
-                targetVelocity=rate,
-                force=float(tau_d[f]),
-            )
+            motors = ((self._prox[f], w, tau_p[f]), (self._dist[f], rate, tau_d[f]))
+            for joint, speed, torque in motors:
+                self.client.setJointMotorControl2(
+                    self.arm.id,
+                    joint,
+                    self.client.VELOCITY_CONTROL,
+                    targetVelocity=speed,
+                    force=float(torque),
+                )
 
     def step(self, dt: float) -> None:
         """Advance the controller by one physics step of `dt` [s]."""

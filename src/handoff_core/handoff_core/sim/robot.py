@@ -15,7 +15,7 @@ import numpy as np
 
 from handoff_core.errors import SceneError
 from handoff_core.gripper import GripperModel
-from handoff_core.sim.trajectory import JointLimits
+from handoff_core.motion.limits import JointLimits
 from handoff_core.transforms import make_pose, matrix_to_quat, quat_to_matrix
 
 ARM_POSITION_GAIN = 0.3

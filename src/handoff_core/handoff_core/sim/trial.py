@@ -1,102 +1,108 @@
 """The grasp trial: plan hander grasps, then approach, close, lift, shake and check in PyBullet.
 
-Stages (simulated time; every arm motion is a `Trajectory` run by the arm's position
-motors, nothing is teleported after the start):
+Frames: W world, B the arm's base, O the object, G the palm at the grasp, P the palm at
+the pre-grasp (X_BP = X_BG Tz(-d), d = `pre_grasp_distance`), U the palm raised by the
+lift. Stages (simulated time; every arm motion is planned by the motion stack,
+`handoff_core.motion.MotionPlanner`, and run by the arm's position motors along the very
+curve the planner checked; nothing is teleported after the start):
 
 1. settle: the object rests on the table for `settle_time`; its settled pose X_WO is what
    the hander planner (Algorithm 1 steps 1-2, `HanderPlanner`) plans for;
-2. the grasp of the requested rank gives the palm pose X_WG = X_WO X_OG, the pre-grasp
+2. the grasp of the requested rank gives the palm pose X_BG = X_BO X_OG, the pre-grasp
    finger posture (its eigengrasp amplitudes) and the IK solution q_grasp;
 3. transfer: fingers in the approach posture (`approach_posture`: as open as the table
-   and the object allow), the arm moves from home through a point `clearance` (halved,
-   then 0, when IK finds no straight descent from there) above the pre-grasp pose
-   (reached in joint space), then straight down to the
-   pre-grasp pose, `pre_grasp_distance` back along the approach (-z of G), all by
-   joint-space interpolation of IK solutions (`ArmModel.ik`); `transfer` can supply any
-   other Trajectory (e.g. OMPL's);
-4. approach: straight line (IK every `cartesian_step`) to X_WG at `approach_speed`;
+   and the object allow), `MotionPlanner.plan_ranked_grasps` for that one grasp with the
+   hand modelled in that posture (IK of X_BP seeded with q_grasp, OMPL around the table,
+   the object at its settled pose and the other arm, TOPP-RA, dense check) and the arm
+   runs the plan's transit segment;
+   when the pre-grasp or the approach from it collides (CLOSER_PRE_GRASP codes), from
+   half, then a quarter of that distance;
+4. approach: the plan's straight approach segment from X_BP to X_BG, at a mean palm
+   speed of at most `motion.approach_speed`;
 5. close: the fingers take the planned pre-grasp posture, then every finger closes
    until it stalls (`GripperController`, motor force limits only);
-6. lift: straight up by `lift_height` at `lift_speed` (in joint space to the IK solution
-   of the raised pose when the straight line has none, e.g. near a wrist singularity);
+6. lift: `MotionPlanner.plan_cartesian` straight up by `lift_height` to X_BU at a mean
+   palm speed of at most `lift_speed`, with the object in the hand (no obstacle of the
+   arm) and the hand modelled with its measured, closed fingers; OMPL to X_BU when the
+   straight line has no continuous IK (e.g. near a wrist singularity);
 7. hold `hold_time` while shaking: joints 1, 4 and 6 swing by q_j(t) = q_j + A (1 - cos
    2 pi f t) / 2 (A = `shake_amplitude`, f = `shake_frequency`), within the arm's speed
-   and acceleration limits at the defaults (0.5 rad/s, 3.2 rad/s^2);
+   and acceleration limits at the defaults (0.5 rad/s, 3.2 rad/s^2); a test excitation,
+   not a planned motion;
 8. check: success when the object is still in the hand, i.e. it touches a gripper link,
    not the table, and is at least `min_lift_fraction` of the lift above its rest height.
 
-A transfer or approach that ends more than `blocked_tolerance` [rad] from its goal (the
-arm is blocked, e.g. by the table) ends the trial. The object is held by contact forces
-and friction alone; no constraint joins it to the hand.
+No motion plan, or a transfer or approach that ends more than `blocked_tolerance` [rad]
+from its goal (the arm is blocked, e.g. by the table), ends the trial. The object is held
+by contact forces and friction alone; no constraint joins it to the hand.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
-from handoff_core.arm import ArmModel
-from handoff_core.errors import PlanningError
+from handoff_core.errors import PlanningError, TrajectoryError
 from handoff_core.hander_planner import HanderParams, HanderPlanner
+from handoff_core.motion import MotionParams, MotionPlanner, MotionResult, Trajectory
+from handoff_core.motion.approach import pre_grasp_pose
 from handoff_core.objects import load_object
-from handoff_core.results import pose_to_dict
+from handoff_core.results import RejectionCode, pose_to_dict
 from handoff_core.scene import DEFAULT_SCENE, load_scene
 from handoff_core.sim.executor import ExecutionReport
-from handoff_core.sim.trajectory import (
-    JointLimits,
-    Trajectory,
-    concatenate,
-    path_trajectory,
-    unwrap_near,
-)
 from handoff_core.sim.world import ArmUnit, SimParams, SimWorld
 from handoff_core.transforms import angle_between, invert_pose
-
-TransferFn = Callable[[np.ndarray, np.ndarray, JointLimits], Trajectory]
-"""(q_start (6,), q_goal (6,), limits) -> Trajectory of the free-space transfer motion."""
 
 
 @dataclass(frozen=True)
 class TrialParams:
-    """Tunables of the trial (m, s, rad); `sim` holds the physics settings."""
+    """Tunables of the trial (m, s, rad; `validate()` checks the ranges)."""
 
     rank: int = 1
+    """Rank of the hander grasp to try (1 = best)."""
     seed: int = 0
+    """Seed of the hander planner and of the motion planner."""
     n_hander: int = HanderParams().n_iterations
+    """Annealing iterations n_h of the hander planner."""
     scene: str = DEFAULT_SCENE
+    """Scene file (config-relative)."""
     arm: str = "hander"
+    """Scene arm that grasps."""
     settle_time: float = 0.5
+    """Time the object rests on the table before planning, and after the shake [s]."""
     pre_grasp_distance: float = 0.08
-    clearance: float = 0.10
-    cartesian_step: float = 0.01
-    approach_speed: float = 0.04
+    """Distance d of the pre-grasp back along the palm's approach axis [m]."""
     lift_height: float = 0.10
+    """Height of the lift [m]."""
     lift_speed: float = 0.05
+    """Cap on the lift's mean palm speed [m/s]."""
     hold_time: float = 2.0
+    """Duration of the shake [s]."""
     shake_amplitude: float = 0.16
+    """Swing A of joints 1, 4 and 6 during the shake [rad]."""
     shake_frequency: float = 1.0
+    """Frequency f of the shake [Hz]."""
     min_lift_fraction: float = 0.5
+    """Fraction of the lift the object must keep for a success [-]."""
     blocked_tolerance: float = 0.05
+    """Final tracking error of a transfer or approach that counts as blocked [rad]."""
     sim: SimParams = field(default_factory=SimParams)
+    """Physics settings."""
+    motion: MotionParams = field(default_factory=lambda: MotionParams(approach_speed=0.04))
+    """Motion planner settings (its seed is replaced by `seed`); approach_speed caps the
+    approach's mean palm speed [m/s]."""
 
     def validate(self) -> None:
         """PlanningError naming the first parameter out of range."""
         if self.rank < 1:
             raise PlanningError(f"rank must be >= 1, got {self.rank}")
-        for name in (
-            "pre_grasp_distance",
-            "cartesian_step",
-            "approach_speed",
-            "lift_height",
-            "lift_speed",
-        ):
+        for name in ("pre_grasp_distance", "lift_height", "lift_speed"):
             if not getattr(self, name) > 0:
                 raise PlanningError(f"{name} must be > 0, got {getattr(self, name)}")
-        for name in ("settle_time", "clearance", "hold_time", "shake_amplitude", "shake_frequency"):
+        for name in ("settle_time", "hold_time", "shake_amplitude", "shake_frequency"):
             if not getattr(self, name) >= 0:
                 raise PlanningError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not 0 < self.min_lift_fraction <= 1:
@@ -104,11 +110,13 @@ class TrialParams:
                 f"min_lift_fraction must be in (0, 1], got {self.min_lift_fraction}"
             )
         self.sim.validate()
+        self.motion.validate()
 
 
 @dataclass
 class TrialResult:
-    """What happened in one trial; `reason` says why it failed (empty on success)."""
+    """What happened in one trial; `reason` says why it failed (empty on success);
+    `motions`: per planned motion ("transfer", "lift") the planner's code name and text."""
 
     object: str
     seed: int
@@ -128,7 +136,7 @@ class TrialResult:
     normal_force_closed: float = float("nan")
     normal_force_final: float = float("nan")
     approach_opening: list[float] = field(default_factory=list)
-    transfer_clearance: float = float("nan")
+    motions: dict = field(default_factory=dict)
     lift_straight: bool = True
     approach_displacement: float = float("nan")
     lift_achieved: float = float("nan")
@@ -148,8 +156,9 @@ class TrialResult:
         return out
 
 
-START_TOLERANCE = 0.05
-"""Largest gap [rad] between the arm and the first point of a motion it is to execute."""
+CLOSER_PRE_GRASP = (RejectionCode.GOAL_COLLISION, RejectionCode.APPROACH_COLLISION)
+"""A grasp motion failing for these reasons (the pre-grasp or the approach from it
+collides, e.g. with the table under a low grasp) is planned again from half as far."""
 
 
 class TrialFailedError(Exception):
@@ -174,44 +183,6 @@ def shake_trajectory(
         q[:, j] += sign * amplitude * (1 - np.cos(w * t)) / 2
         v[:, j] = sign * amplitude * w * np.sin(w * t) / 2
     return Trajectory(list(joint_names), t, q, v)
-
-
-def cartesian_path(
-    arm: ArmModel,
-    X_BG_from: np.ndarray,
-    X_BG_to: np.ndarray,
-    q_start: np.ndarray,
-    step: float,
-    *,
-    tolerance: tuple[float, float] = (3e-3, 3e-2),
-    max_jump: float = 1.0,
-) -> np.ndarray:
-    """IK solutions `(K, 6)` [rad] along the straight line between two palm poses.
-
-    The position moves linearly (rotation of `X_BG_to`) in steps of at most `step` [m];
-    each IK is seeded with the previous solution and must be within `tolerance` (m, rad)
-    of its waypoint and within `max_jump` [rad] of the previous solution (so the arm does
-    not switch IK branch in the middle of the line). TrialFailedError otherwise.
-    """
-    dist = float(np.linalg.norm(X_BG_to[:3, 3] - X_BG_from[:3, 3]))
-    n = max(1, math.ceil(dist / step))
-    qs = [np.asarray(q_start, dtype=float)]
-    tol = {"position_tolerance": tolerance[0], "rotation_tolerance": tolerance[1]}
-    for s in np.linspace(0.0, 1.0, n + 1)[1:]:
-        X = X_BG_to.copy()
-        X[:3, 3] = (1 - s) * X_BG_from[:3, 3] + s * X_BG_to[:3, 3]
-        res = arm.ik(X, q_seed=qs[-1], restarts=0, **tol)
-        q = unwrap_near(res.q, qs[-1], arm.lower, arm.upper)
-        if not res.success or np.max(np.abs(q - qs[-1])) > max_jump:
-            where = np.round(X[:3, 3], 3).tolist()
-            why = (
-                res.reason
-                if not res.success
-                else f"the IK solution jumps by more than {max_jump} rad"
-            )
-            raise TrialFailedError(f"no IK solution on the straight line at {where} m: {why}")
-        qs.append(q)
-    return np.array(qs)
 
 
 def approach_posture(
@@ -275,58 +246,32 @@ def blend_posture(gripper, alphas: np.ndarray, q_shape: np.ndarray) -> np.ndarra
     return q
 
 
-def joint_transfer(clearance_points: list[np.ndarray]) -> TransferFn:
-    """The default transfer: to the first via point in joint space, then through the rest.
-
-    The trial passes the IK solutions of the straight descent from above the pre-grasp,
-    so the first leg (home -> above) is a joint-space interpolation and the second one
-    the straight line down, which keeps grasps close to the table clear of it. Each leg
-    is time-scaled on its own (at rest at the via point).
-    """
-
-    def transfer(q_start: np.ndarray, q_goal: np.ndarray, limits: JointLimits) -> Trajectory:
-        if not clearance_points:
-            return path_trajectory(limits.names, np.array([q_start, q_goal]), limits)
-        legs = [
-            path_trajectory(limits.names, np.array([q_start, clearance_points[0]]), limits),
-            path_trajectory(limits.names, np.array([*clearance_points, q_goal]), limits),
-        ]
-        return concatenate(legs)
-
-    return transfer
-
-
 class GraspTrial:
     """One trial of one object; build, then `run()` once."""
 
-    def __init__(
-        self,
-        object_spec: str,
-        params: TrialParams | None = None,
-        transfer: TransferFn | None = None,
-    ):
+    def __init__(self, object_spec: str, params: TrialParams | None = None):
         self.params = params or TrialParams()
         self.params.validate()
         self.object_spec = object_spec
-        self.transfer = transfer
         self.result = TrialResult(
             object=str(object_spec), seed=self.params.seed, rank=self.params.rank
         )
 
     # ------------------------------------------------------------------ helpers
+    def _motion(self, stage: str, result: MotionResult) -> Trajectory:
+        """The planned trajectory, its outcome recorded under `stage`; no plan ends the trial."""
+        self.result.motions[stage] = {"code": result.code.name, "message": result.message}
+        if not result.success:
+            raise TrialFailedError(f"no {stage} motion ({result.code.name}): {result.message}")
+        return result.trajectory
+
     def _execute(
         self, world: SimWorld, unit: ArmUnit, traj: Trajectory, stage: str
     ) -> ExecutionReport:
-        traj.validate(unit.arm.limits)
-        q_now = unit.arm.arm_positions()
-        if np.max(np.abs(traj.positions[0] - q_now)) > START_TOLERANCE:
-            raise TrialFailedError(
-                f"the arm is {np.max(np.abs(traj.positions[0] - q_now)):.3f} rad away from the "
-                f"start of the {stage} motion (blocked by a collision?)"
-            )
-        lim = unit.arm.limits
-        plan = traj.with_start(np.clip(q_now, lim.lower, lim.upper), tolerance=START_TOLERANCE)
-        plan.validate(unit.arm.limits)
+        try:
+            plan = unit.executor.prepare(traj)
+        except TrajectoryError as exc:  # e.g. the arm is away from the start: blocked?
+            raise TrialFailedError(f"the {stage} motion cannot start: {exc}") from None
         unit.executor.start(plan)
         while True:
             for name, report in world.step():
@@ -423,52 +368,38 @@ class GraspTrial:
         X_WG = X_WO_rest @ grasp.X_OG
         hull = planner.gripper.convex_hull_points(grasp.q_fingers) @ X_WG[:3, :3].T + X_WG[:3, 3]
         r.planned["table_clearance"] = float(hull[:, 2].min() - scene.table.top_height)
-        arm = planner.arm
-        home = unit.home
-        q_grasp = unwrap_near(grasp.q_arm, home, arm.lower, arm.upper)
-        X_BG = invert_pose(X_WB) @ X_WO_rest @ grasp.X_OG
-        X_BG_pre = X_BG.copy()
-        X_BG_pre[:3, 3] -= p.pre_grasp_distance * X_BG[:3, 2]
+        X_BW = invert_pose(X_WB)
+        X_BO = X_BW @ X_WO_rest
+        X_BP = pre_grasp_pose(X_BO @ grasp.X_OG, p.pre_grasp_distance)
 
         r.stage = "transfer"
-        approach = cartesian_path(arm, X_BG, X_BG_pre, q_grasp, p.cartesian_step)[::-1]
-        q_pre = approach[0]
-        limits = unit.arm.limits
-        up_B = invert_pose(X_WB)[:3, :3] @ np.array([0.0, 0.0, 1.0])  # +z of W, in B
-        if self.transfer is None:
-            transfer = None
-            for clearance in (p.clearance, p.clearance / 2, 0.0):
-                X_BG_via = X_BG_pre.copy()
-                X_BG_via[:3, 3] += clearance * up_B
-                try:
-                    descent = cartesian_path(arm, X_BG_pre, X_BG_via, q_pre, p.cartesian_step)
-                except TrialFailedError:
-                    continue
-                transfer = joint_transfer(list(descent[::-1][:-1]))
-                r.transfer_clearance = float(clearance)
-                break
-            if transfer is None:
-                raise TrialFailedError("no IK solution above the pre-grasp pose for the descent")
-        else:
-            transfer = self.transfer
         q_shape = planner.gripper.joint_positions(grasp.amplitudes)
-        X_WO_inv = invert_pose(X_WO_rest)
-        X_OG_path = [X_WO_inv @ X_WB @ X for X in (X_BG_pre, X_BG)]
+        X_OP = invert_pose(X_BO) @ X_BP
         alphas = approach_posture(
-            planner.gripper, obj, X_OG_path, q_shape, X_WO_rest, scene.table.top_height
+            planner.gripper, obj, [X_OP, grasp.X_OG], q_shape, X_WO_rest, scene.table.top_height
         )
         r.approach_opening = [float(a) for a in alphas]
-        unit.gripper.shape(blend_posture(planner.gripper, alphas, q_shape))
-        self._execute(world, unit, transfer(unit.arm.arm_positions(), q_pre, limits), "transfer")
+        q_approach = blend_posture(planner.gripper, alphas, q_shape)
+        unit.gripper.shape(q_approach)
+        t_motion = time.perf_counter()
+        motion = MotionPlanner.from_scene(scene, replace(p.motion, seed=p.seed))
+        state = motion.home_world(obj.mesh, X_WO_rest)
+        state.object_name = obj.name
+        state.arm_positions[p.arm] = unit.arm.arm_positions()
+        state.finger_positions[p.arm] = q_approach  # the hand as it moves
+        for distance in p.pre_grasp_distance * np.array([1.0, 0.5, 0.25]):
+            ranked = motion.plan_ranked_grasps(
+                p.arm, X_BO, [grasp.X_OG], state, distance, [grasp.q_arm]
+            )
+            result = ranked.attempts[0].result
+            if result.code not in CLOSER_PRE_GRASP:
+                break
+        r.planned["pre_grasp_distance"] = float(distance)
+        grasp_motion = self._motion("transfer", result)
+        r.timing["motion"] = time.perf_counter() - t_motion
+        self._execute(world, unit, grasp_motion.segment("transit"), "transfer")
         r.stage = "approach"
-        self._execute(
-            world,
-            unit,
-            path_trajectory(
-                limits.names, approach, limits, min_duration=p.pre_grasp_distance / p.approach_speed
-            ),
-            "approach",
-        )
+        self._execute(world, unit, grasp_motion.segment("approach"), "approach")
         X_WO_before = world.object.pose()
         r.approach_displacement = float(np.linalg.norm(X_WO_before[:3, 3] - X_WO_rest[:3, 3]))
 
@@ -487,24 +418,18 @@ class GraspTrial:
         X_GO_closed = invert_pose(unit.arm.palm_pose()) @ world.object.pose()
 
         r.stage = "lift"
-        X_BG_now = invert_pose(X_WB) @ unit.arm.palm_pose()
-        X_BG_up = X_BG_now.copy()
-        X_BG_up[:3, 3] += p.lift_height * (invert_pose(X_WB)[:3, :3] @ np.array([0.0, 0.0, 1.0]))
-        q_now = unit.arm.arm_positions()
-        try:
-            lift = cartesian_path(arm, X_BG_now, X_BG_up, q_now, p.cartesian_step)
-        except TrialFailedError:  # no straight line (near a wrist singularity): joint space
-            up = arm.ik(X_BG_up, q_seed=q_now, restarts=20, rng=np.random.default_rng(p.seed))
-            if not up.success:
-                raise TrialFailedError(f"no IK solution for the lifted pose: {up.reason}") from None
-            lift = np.array([q_now, unwrap_near(up.q, q_now, arm.lower, arm.upper)])
+        held = motion.home_world()  # the object is in the hand: no obstacle of this arm
+        held.arm_positions[p.arm] = unit.arm.arm_positions()
+        held.finger_positions[p.arm] = unit.gripper.positions()
+        X_BU = X_BW @ unit.arm.palm_pose()
+        X_BU[:3, 3] += p.lift_height * (X_BW[:3, :3] @ np.array([0.0, 0.0, 1.0]))
+        t_motion = time.perf_counter()
+        lift = motion.plan_cartesian(p.arm, X_BU, held, speed=p.lift_speed, segment="lift")
+        if lift.code is RejectionCode.CARTESIAN_IK:  # e.g. near a wrist singularity: OMPL
             r.lift_straight = False
-        self._execute(
-            world,
-            unit,
-            path_trajectory(limits.names, lift, limits, min_duration=p.lift_height / p.lift_speed),
-            "lift",
-        )
+            lift = motion.plan_to_pose(p.arm, X_BU, held)
+        r.timing["motion"] += time.perf_counter() - t_motion
+        self._execute(world, unit, self._motion("lift", lift), "lift")
         lifted = world.object.pose()[2, 3] - X_WO_rest[2, 3]
         if lifted < p.min_lift_fraction * p.lift_height or not world.object_contacts(p.arm):
             r.lift_achieved = float(lifted)
@@ -517,7 +442,7 @@ class GraspTrial:
         if p.hold_time > 0:
             shake = shake_trajectory(
                 unit.arm.arm_positions(),
-                limits.names,
+                unit.arm.limits.names,
                 [0, 3, 5],
                 p.shake_amplitude,
                 p.shake_frequency,
@@ -547,12 +472,10 @@ class GraspTrial:
         r.stage = "done"
 
 
-def run_trial(
-    object_spec: str, params: TrialParams | None = None, transfer: TransferFn | None = None
-) -> TrialResult:
+def run_trial(object_spec: str, params: TrialParams | None = None) -> TrialResult:
     """Run one grasp trial (see the module docstring).
 
     A failed grasp is a result (`success` False, `reason`); HandoffError is raised only
     for bad input (unknown object, parameters out of range, bad scene).
     """
-    return GraspTrial(object_spec, params, transfer).run()
+    return GraspTrial(object_spec, params).run()

@@ -1,0 +1,184 @@
+"""The candidate pipeline both planners share: anneal pre-grasps, then close, check and score.
+
+1. `search_pre_grasps` (Algorithm 1 steps 1 and 4): VFSR annealing (eqs 3.11-3.13)
+   of a cost model (`cost_models`) over its `GraspStateSpace`, keeping the
+   max(pool, K) best distinct pre-grasps in cost order.
+2. `close_and_score` (steps 2 and 5, §3.2.3): in cost order, each pre-grasp is
+   backed out of the object if it sank in between the annealer's coarse collision
+   samples, its fingers are closed to contact and it is checked by the planner's own
+   `checks` (the hander: penetration, IK; the receiver: collision with the hander
+   gripper); one that passes has its GWS epsilon and volume computed and put on the
+   one quality scale (`quality.normalized_quality`) and is tested for force closure.
+   The first K that pass are accepted; every other closed candidate is kept,
+   rejected, with its `RejectionCode` and a text (MoveIt Task Constructor style
+   introspection).
+
+Frames: O object, G palm, B the arm's base. Lengths in metres.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from handoff_core.annealing import AnnealResult, CheckFn, Schedule, anneal
+from handoff_core.closing import FingerCloser
+from handoff_core.cost_models import HanderCostModel
+from handoff_core.grasp_state import GraspStateSpace
+from handoff_core.gws import GwsParams, grasp_quality
+from handoff_core.objects import GraspObject
+from handoff_core.params import SearchParams
+from handoff_core.progress import ProgressFn
+from handoff_core.quality import normalized_quality
+from handoff_core.results import GraspResult, RejectionCode
+
+
+@dataclass(frozen=True)
+class Rejection:
+    """Why a closed candidate is dropped: a code for programs, a text for people."""
+
+    code: RejectionCode
+    text: str
+
+
+Check = Callable[[int, GraspResult, float], Rejection | None]
+"""A planner's test of a closed candidate, before its GWS: (its index in cost order, the
+grasp, the closing's deepest penetration into the object [m]) -> a Rejection, or None."""
+
+ArmSolver = Callable[[int, np.ndarray, float], np.ndarray | None]
+"""Arm joints [rad] that reach candidate i at its palm pose X_OG (4, 4), after a retreat
+of the given distance [m] (inf: no clear pose was found), or None if none do."""
+
+
+@dataclass
+class ScoredGrasps:
+    """The outcome of `close_and_score`: accepted grasps in cost order (at most K), the
+    rejected ones (each with its code and text), and how many pre-grasps were closed."""
+
+    accepted: list[GraspResult]
+    rejected: list[GraspResult]
+    n_closed: int
+
+
+def search_pre_grasps(
+    cost: HanderCostModel,
+    params: SearchParams,
+    progress: ProgressFn | None,
+    stage: str,
+    check_fn: CheckFn | None = None,
+    check_interval: int = 500,
+    avoid_radius: float = 0.1,
+) -> AnnealResult:
+    """VFSR annealing of `cost` with the budget, chains and seed of `params`.
+
+    Keeps max(pool, K) distinct states; `check_fn` is the avoid-list check
+    (§3.2.2, the hander's IK) every `check_interval` iterations within
+    `avoid_radius`; progress is reported as `stage`.
+    """
+    space = cost.space
+    return anneal(
+        cost,
+        space.dimension,
+        n_iterations=params.n_iterations,
+        seed=params.seed,
+        n_chains=params.n_chains,
+        schedule=Schedule(),
+        check_fn=check_fn,
+        check_interval=check_interval,
+        avoid_radius=avoid_radius,
+        keep=max(params.pool, params.k),
+        periodic=space.periodic,
+        progress=progress,
+        stage=stage,
+        feasible_fn=cost.feasible,
+    )
+
+
+def score_grasp(grasp: GraspResult, gws: GwsParams, torque_scale: float) -> None:
+    """Set the GWS epsilon, volume (§3.2.3) and quality q of a closed grasp from its contacts.
+
+    Fewer than two contacts leave epsilon = volume = 0. `torque_scale` [m] is the
+    object's characteristic length.
+    """
+    contacts = grasp.contacts
+    if len(contacts) >= 2:
+        quality = grasp_quality(
+            np.array([c.p_OC for c in contacts]),
+            np.array([c.n_OC for c in contacts]),
+            gws,
+            torque_scale,
+        )
+        grasp.epsilon, grasp.volume = quality.epsilon, quality.volume
+    grasp.quality = float(normalized_quality(grasp.epsilon, grasp.volume, gws))
+
+
+def force_closure(grasp: GraspResult) -> Rejection | None:
+    """NO_FORCE_CLOSURE when the scored grasp's epsilon is 0."""
+    if grasp.epsilon > 0.0:
+        return None
+    return Rejection(
+        RejectionCode.NO_FORCE_CLOSURE,
+        f"no force closure after closing ({len(grasp.contacts)} contacts)",
+    )
+
+
+def close_and_score(
+    closer: FingerCloser,
+    obj: GraspObject,
+    pre_grasps: AnnealResult,
+    space: GraspStateSpace,
+    k: int,
+    gws: GwsParams,
+    *,
+    body: object | None = None,
+    table_O: tuple[np.ndarray, float] | None = None,
+    arm: ArmSolver | None = None,
+    arm_joint_names: Sequence[str] = (),
+    checks: Sequence[Check] = (),
+) -> ScoredGrasps:
+    """Close, score and check `pre_grasps` (states of `space` and costs, best first) until `k` pass.
+
+    `closer` closes the fingers of its gripper against `body` (default `obj`;
+    the receiver passes `obstacles.ObjectWithObstacle`) and the table top `table_O`
+    (n_O, h) in O; retreats are measured against `obj`. `arm` gives each candidate
+    its arm joints (None: no arm, every candidate counts as reachable); `checks`
+    run in order, then (GWS scored) the force-closure test; the first failing one
+    rejects the candidate (a candidate rejected by a check keeps epsilon = 0).
+    """
+    gripper = closer.gripper
+    X_all, a_all = space.to_grasps(pre_grasps.states)
+    q_pre = gripper.joint_positions(a_all)
+    body = obj if body is None else body
+    out = ScoredGrasps([], [], 0)
+    for i in range(pre_grasps.states.shape[0]):
+        if len(out.accepted) >= k:
+            break
+        X_OG, moved = closer.retreat(obj, X_all[i], q_pre[i])
+        q_arm = None if arm is None else arm(i, X_OG, moved)
+        closed = closer.close(body, X_OG[None], q_pre[i : i + 1], table_O)
+        out.n_closed += 1
+        grasp = GraspResult(
+            gripper=gripper.name,
+            X_OG=X_OG,
+            amplitudes=a_all[i],
+            finger_joint_names=list(gripper.joint_names),
+            q_fingers=closed.q[0],
+            contacts=closed.contacts[0],
+            cost=float(pre_grasps.costs[i]),
+            arm_joint_names=list(arm_joint_names),
+            q_arm=q_arm,
+            ik_feasible=arm is None or q_arm is not None,
+        )
+        depth = float(closed.penetration[0])
+        rejection = next((r for check in checks if (r := check(i, grasp, depth))), None)
+        if rejection is None:  # only candidates that pass the checks pay for the GWS
+            score_grasp(grasp, gws, obj.characteristic_length)
+            rejection = force_closure(grasp)
+        if rejection is None:
+            out.accepted.append(grasp)
+        else:
+            grasp.reject(rejection.code, rejection.text)
+            out.rejected.append(grasp)
+    return out

@@ -1,0 +1,119 @@
+"""The hander gripper, closed on the object, as the receiver's obstacle (thesis §3.3).
+
+While the receiving grasps are synthesized the object is held by the hander: its
+gripper at its grasp (palm pose X_OGh, closed fingers q_h) is fixed geometry in the
+object frame O that the receiving gripper must avoid, and a body that stops the
+receiver's fingers when they close.
+
+- `HanderObstacle`: that geometry, with its virtual contacts (eq 3.7), approach axis
+  (eq 3.8), surface samples, primitive poses and a bounding sphere for fast
+  "within a clearance" tests, and the exact signed distance.
+- `ObjectWithObstacle`: the object and the hander gripper as one body (the signed
+  distance to their union) for closing the receiver's fingers.
+- `ReceiverCloser`: a `FingerCloser` whose fingers that union blocks, but whose
+  contacts (and penetration) are taken on the object alone.
+
+Frames: O object, G a palm frame, S a collision primitive. Lengths in metres.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from handoff_core.closing import FingerCloser
+from handoff_core.gripper import GripperModel
+from handoff_core.objects import ClosestPoints, GraspObject
+from handoff_core.results import Contact
+from handoff_core.transforms import transform_points
+
+
+class HanderObstacle:
+    """The hander gripper closed on the object at its grasp: fixed geometry in O.
+
+    `X_OG` (4, 4) its palm pose, `q` (nj,) its closed finger joints [rad].
+    Precomputes its virtual contacts `p_OC` (eq 3.7), approach axis `g_O`
+    (eq 3.8), surface samples `samples_O`, primitive poses `X_OS` and a bounding
+    sphere (`center_O`, `radius` [m]).
+    """
+
+    def __init__(self, gripper: GripperModel, X_OG: np.ndarray, q: np.ndarray) -> None:
+        self.gripper, self.X_OG, self.q = gripper, X_OG, q
+        self.X_GO = np.linalg.inv(X_OG)
+        p_GC, _ = gripper.virtual_contacts(q)
+        self.p_OC = transform_points(X_OG, p_GC)
+        self.g_O = X_OG[:3, 2].copy()
+        self.samples_O = transform_points(X_OG, gripper.surface_points(q))
+        self.X_OS = gripper.placed_shape_poses(X_OG[None], q[None])  # (1, S, 4, 4)
+        hull_O = transform_points(X_OG, gripper.convex_hull_points(q))
+        lo, hi = hull_O.min(axis=0), hull_O.max(axis=0)
+        self.center_O = 0.5 * (lo + hi)
+        self.radius = float(np.linalg.norm(hull_O - self.center_O, axis=1).max())
+
+    def _in_ball(self, p_O: np.ndarray, clearance: float) -> np.ndarray:
+        """`(M,)` bool: points within `clearance` [m] of the bounding sphere."""
+        d = p_O - self.center_O
+        return np.einsum("ij,ij->i", d, d) < (self.radius + clearance) ** 2
+
+    def near_points(self, p_O: np.ndarray, clearance: float) -> np.ndarray:
+        """`(M,)` bool: points `p_O (M, 3)` within `clearance` [m] of the hander (conservative)."""
+        p_O = np.asarray(p_O, dtype=float).reshape(-1, 3)
+        out = np.zeros(p_O.shape[0], dtype=bool)
+        ball = self._in_ball(p_O, clearance)
+        if ball.any():
+            out[ball] = self.gripper.primitives.near(self.X_OS, p_O[ball], clearance)[0]
+        return out
+
+    def near_indices(self, p_O: np.ndarray, clearance: float) -> np.ndarray:
+        """Indices of points `p_O (M, 3)` within `clearance` [m] of the hander (conservative)."""
+        ball = np.flatnonzero(self._in_ball(p_O, clearance))
+        if ball.size == 0:
+            return ball
+        return ball[self.gripper.primitives.near(self.X_OS, p_O[ball], clearance)[0]]
+
+    def signed_distance(self, p_O: np.ndarray) -> np.ndarray:
+        """Exact signed distance [m] of `p_O (M, 3)` to the hander gripper (< 0 inside)."""
+        p_G = transform_points(self.X_GO, np.asarray(p_O, dtype=float).reshape(-1, 3))
+        return self.gripper.signed_distance(self.q, p_G)
+
+
+class ObjectWithObstacle:
+    """The object and the hander gripper as one body for blocking the receiver's fingers.
+
+    `closest_points` returns the object's closest points and normals with the
+    signed distance to the union: min(object, hander gripper). The hander term
+    is exact wherever it is below `near` [m] (it is evaluated only there), so
+    signs and all distances <= `near` are exact, larger ones may be over-
+    estimated. `FingerCloser` only needs the sign to stop a finger;
+    `ReceiverCloser` takes contacts on the object alone.
+    """
+
+    def __init__(self, obj: GraspObject, hander: HanderObstacle, near: float = 0.01) -> None:
+        self.obj, self.hander, self.near = obj, hander, near
+
+    def __getattr__(self, name: str):
+        if name == "obj":  # not set yet (copy, unpickling): do not recurse
+            raise AttributeError(name)
+        return getattr(self.obj, name)
+
+    def closest_points(self, p_OQ: np.ndarray) -> ClosestPoints:
+        """The object's closest points and normals; distances to the union (see class doc)."""
+        cp = self.obj.closest_points(p_OQ)
+        flat = np.asarray(p_OQ, dtype=float).reshape(-1, 3)
+        d = cp.distances.reshape(-1).copy()
+        close = self.hander.near_points(flat, self.near)
+        if close.any():
+            d[close] = np.minimum(d[close], self.hander.signed_distance(flat[close]))
+        return ClosestPoints(cp.points, cp.normals, d.reshape(cp.distances.shape))
+
+
+class ReceiverCloser(FingerCloser):
+    """`FingerCloser` whose fingers are blocked by an `ObjectWithObstacle` but touch the object.
+
+    Closing stops a link at the first contact with the object or the hander
+    gripper; the reported contacts (and penetration) are those with the object.
+    """
+
+    def contacts(self, obj, X_OG: np.ndarray, q: np.ndarray) -> tuple[list[Contact], float]:
+        """Contacts and penetration [m] on the object (the union's object for a union)."""
+        target = obj.obj if isinstance(obj, ObjectWithObstacle) else obj
+        return super().contacts(target, X_OG, q)

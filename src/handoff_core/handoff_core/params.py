@@ -1,0 +1,166 @@
+"""Tunables of the two grasp searches (Algorithm 1) and the one validator for all of them.
+
+`RANGES` holds the inclusive range of every numeric tunable, in core names; the
+`validate()` of `HanderParams` and `ReceiverParams` checks each field against it and
+the nodes declare their ROS parameters with the same ranges (`handoff_ros.parameters`),
+so a value the node accepts is one the planner accepts. A refused value raises
+`ParameterError`, which names the field (core name) for a node to map onto its own
+parameter names.
+
+The thesis' symbols: `n_iterations` is n_h or n_r, `k` is K_h or K_r (Algorithm 1);
+`target_angle` is G of eq 3.8; `hull_penalty` H_q and `hull_cost_penalty` H are the
+convex-hull penalties of §3.3.2.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass, field, fields
+from typing import NamedTuple
+
+from handoff_core.errors import PlanningError
+from handoff_core.gws import GwsParams
+from handoff_core.heuristics import DEFAULT_VERTEX_K, HeuristicWeights
+from handoff_core.quality import HULL_PENALTY
+
+
+class Range(NamedTuple):
+    """An inclusive range [low, high] of a tunable, in its unit."""
+
+    low: float
+    high: float
+
+
+SEED_RANGE = Range(0, 2**62)
+RANGES: dict[str, Range] = {
+    "n_iterations": Range(1, 10_000_000),  # annealing iterations n_h, n_r
+    "k": Range(1, 1000),  # grasps kept K_h, K_r
+    "n_chains": Range(1, 4096),  # annealing chains evaluated as one batch
+    "seed": SEED_RANGE,
+    "vertex_k": Range(1, 10_000),  # nearest vertices summed in c_v (eq 3.4)
+    "pool": Range(1, 10_000),  # distinct pre-grasps kept for closing
+    "gws_mu": Range(1e-3, 10.0),  # Coulomb friction [-]; 0 gives the reference no closure
+    "gws_cone_edges": Range(3, 64),  # edges per friction cone
+    "ik_check_interval": Range(1, 10_000_000),  # iterations between IK checks (§3.2.2)
+    "avoid_radius": Range(0.0, 10.0),  # avoid-list radius, normalized state units
+    "ik_restarts": Range(0, 1000),  # random restarts per IK query
+    "target_angle": Range(0.0, math.pi),  # G of eq 3.8 [rad]
+    "hull_penalty": Range(1.0, 1e6),  # H_q [quality units], above any quality
+    "hull_cost_penalty": Range(1e-3, 1e12),  # H [cost units]
+    "clearance": Range(0.0, 1.0),  # [m]
+    "dense_spacing": Range(1e-4, 0.05),  # [m]
+    "penetration_tolerance": Range(0.0, 0.05),  # [m]
+}
+"""Inclusive range of every numeric tunable (core names)."""
+
+
+class ParameterError(PlanningError):
+    """A tunable out of its range; `name` is the field (core name) that was refused."""
+
+    def __init__(self, name: str, message: str) -> None:
+        super().__init__(message)
+        self.name = name
+
+
+def check_range(name: str, value: object) -> None:
+    """Refuse `value` for the tunable `name` unless it has the right type and is in `RANGES`.
+
+    Integers (by the range's bounds) must be integers, not bools; floats finite numbers.
+    """
+    low, high = RANGES[name]
+    integer = isinstance(low, int) and isinstance(high, int)
+    if integer and (isinstance(value, bool) or not isinstance(value, numbers.Integral)):
+        raise ParameterError(name, f"{name} must be an integer, got {value!r}")
+    if not (isinstance(value, numbers.Real) and not isinstance(value, bool)):
+        raise ParameterError(name, f"{name} must be a number, got {value!r}")
+    if not math.isfinite(value) or not low <= value <= high:
+        raise ParameterError(name, f"{name} must be in [{low}, {high}], got {value!r}")
+
+
+@dataclass(frozen=True)
+class SearchParams:
+    """What both searches share; `validate()` raises ParameterError when out of range.
+
+    - `n_iterations` (n_h, n_r) and `k` (K_h, K_r) of Algorithm 1; `n_chains`
+      annealing chains; `seed` of the annealer (same seed, same result).
+    - `weights`: the heuristic weights of eqs 3.1 and 3.6.
+    - `vertex_k`: nearest vertices in eq 3.4; `pool`: distinct pre-grasps kept by
+      the annealer for closing (the first K that survive are used).
+    - `gws_mu`, `gws_cone_edges`: friction coefficient and cone edges of the GWS; the
+      hander's and the receiver's must agree for q_h and Q_r to share one scale
+      (`algorithm1.evaluate_pairs` passes the hander's on).
+    """
+
+    n_iterations: int = 70_000
+    k: int = 6
+    n_chains: int = 32
+    seed: int = 0
+    weights: HeuristicWeights = field(default_factory=HeuristicWeights)
+    vertex_k: int = DEFAULT_VERTEX_K
+    pool: int = 40
+    gws_mu: float = 0.5
+    gws_cone_edges: int = 8
+
+    def validate(self) -> None:
+        """Refuse parameters that cannot give a plan, naming the field and the reason."""
+        for f in fields(self):
+            if f.name in RANGES:
+                check_range(f.name, getattr(self, f.name))
+        if self.k > self.n_iterations:
+            raise ParameterError(
+                "k", f"k ({self.k}) must not exceed n_iterations ({self.n_iterations})"
+            )
+        if self.n_chains > self.n_iterations:
+            raise ParameterError(
+                "n_chains",
+                f"n_chains ({self.n_chains}) must not exceed n_iterations ({self.n_iterations})",
+            )
+        if not isinstance(self.weights, HeuristicWeights):
+            raise ParameterError(
+                "weights", f"weights must be HeuristicWeights, got {type(self.weights)}"
+            )
+        HeuristicWeights(**vars(self.weights))  # re-validates weights built elsewhere
+
+    @property
+    def gws(self) -> GwsParams:
+        """The GWS parameters of the quality scale (`quality.normalized_quality`)."""
+        return GwsParams(mu=self.gws_mu, cone_edges=self.gws_cone_edges)
+
+
+@dataclass(frozen=True)
+class HanderParams(SearchParams):
+    """Tunables of the hander search (Algorithm 1 steps 1-2), beyond `SearchParams`.
+
+    - `ik_check_interval`: iterations between IK checks of a chain (§3.2.2, 500);
+      `avoid_radius`: distance (normalized state units) within which a state of the
+      avoid list makes a chain jump; `ik_restarts`: random restarts per IK query.
+    """
+
+    ik_check_interval: int = 500
+    avoid_radius: float = 0.1
+    ik_restarts: int = 2
+
+
+@dataclass(frozen=True)
+class ReceiverParams(SearchParams):
+    """Tunables of the receiver search (Algorithm 1 steps 4-5), beyond `SearchParams`.
+
+    - `target_angle` G of eq 3.8 [rad] in [0, pi] between the approach axes
+      (palm +z) of the two grippers; pi: the grippers face each other.
+    - `hull_penalty` H_q [quality units, >= 1] subtracted from the pair quality,
+      `hull_cost_penalty` H [cost units] added to C_f, when hulls intersect (§3.3.2).
+    - `clearance` [m]: during annealing, samples of one gripper closer than this to
+      the other gripper's primitives make the state infeasible; it covers the gaps
+      between the 2-3 cm surface samples.
+    - `dense_spacing` [m] of the samples used to verify closed grasps, and
+      `penetration_tolerance` [m] allowed between the two closed grippers.
+    """
+
+    pool: int = 24
+    target_angle: float = math.pi
+    hull_penalty: float = HULL_PENALTY
+    hull_cost_penalty: float = 1.0e3
+    clearance: float = 0.005
+    dense_spacing: float = 0.004
+    penetration_tolerance: float = 0.001
