@@ -10,7 +10,7 @@ PACKAGES := handoff_msgs src/handoff_core handoff_ros hander_grasp_planner recei
 SOURCES := $(shell find $(PACKAGES) config -type f -not -path '*/__pycache__/*' 2>/dev/null)
 ENV := . scripts/env.sh &&
 
-.PHONY: setup build test demo bench lint format clean
+.PHONY: setup build test soak demo bench lint format clean
 setup: $(STAMPS)/build
 
 $(STAMPS)/venv: requirements.txt scripts/venv_hook.sh
@@ -26,12 +26,19 @@ $(STAMPS)/build: $(STAMPS)/venv $(SOURCES)
 	$(ENV) flock $(STAMPS)/build.lock colcon build --base-paths $(PACKAGES) \
 	  --event-handlers console_direct- summary+ \
 	  --cmake-args -DPython3_EXECUTABLE="$$VIRTUAL_ENV/bin/python" -DBUILD_TESTING=OFF
+	$(ENV) flock $(STAMPS)/build.lock python -m handoff_core.kernels --warm
 	touch $@
 
 build: setup
 
 test: setup
 	$(ENV) scripts/run_tests.sh
+
+# The full soak and hostile-input counts (make test runs the quick ones); prints the figures.
+soak: setup
+	$(ENV) ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST HANDOFF_SOAK_REQUESTS=1000 \
+	  HANDOFF_HOSTILE_EXAMPLES=100 python -m pytest tests/soak tests/nodes/test_hostile_input.py \
+	  tests/nodes/test_hostile_load.py -q -p no:cacheprovider
 
 demo: setup
 	$(ENV) ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST python -m handoff_bringup.demo

@@ -7,7 +7,7 @@ import importlib
 import sys
 import time
 
-SECTIONS = ("hander", "receiver", "motion", "trial")
+SECTIONS = ("startup", "hander", "receiver", "motion", "trial", "handoff")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,56 +1,119 @@
-"""Hander planning figures (issue 2): t_i against the thesis, 70k-iteration plans, chain quality.
+"""Hander planning figures (issues 2, 14): plan time and t_i, compiled kernels against numpy.
 
-- t_i: annealing wall time / cost evaluations, against the thesis' 0.83 ms per
-  iteration (i7-4700HQ, one thread, GraspIt!).
+- The yardstick of this run (`../shared/tools/yardstick.py`, `total`) first: issue 14's
+  targets hold on a machine whose yardstick reads 0.25 s, so each is printed scaled to
+  this machine (target x yardstick / 0.25 s).
 - Wall time of a complete hander plan (annealing, IK checks, closing, GWS) at
-  n_h = 70,000, K_h = 6 for the six objects of Table 5.1.
+  n_h = 70,000, K_h = 6 for the six objects of Table 5.1 and a generated 1,280-face
+  mesh, with the compiled kernels (median of `RUNS`) and the numpy reference (one run),
+  their ratio, t_i = annealing time / iterations against the thesis' 0.83 ms, and the
+  grasps found (K honoured: 6 of 6, or the shortfall).
 - Batched chains against one chain at the same evaluation budget: the best
   heuristic cost reached, so quality is not traded for speed unseen.
 """
 
 from __future__ import annotations
 
+import importlib.util
+import statistics
 import time
+from pathlib import Path
 
 import numpy as np
+import trimesh
 
 from handoff_core.annealing import Schedule, anneal
 from handoff_core.cost_models import HanderCostModel
 from handoff_core.grasp_state import GraspStateSpace
 from handoff_core.hander_planner import HanderParams, HanderPlanner
 from handoff_core.heuristics import HeuristicWeights
-from handoff_core.objects import KNOWN_OBJECT_IDS, load_object
+from handoff_core.objects import KNOWN_OBJECT_IDS, GraspObject, load_object, object_from_mesh
 from handoff_core.scene import load_scene
 from handoff_core.transforms import invert_pose
 
 THESIS_T_I = 0.83e-3  # s per iteration (thesis eq 5.1)
 N_H = 70_000
+RUNS = 3
+YARDSTICK = Path(__file__).resolve().parents[2] / "shared" / "tools" / "yardstick.py"
+REFERENCE_YARDSTICK = 0.25  # s: the machine issue 14's targets are stated for
+TARGET_PLAN = 0.5  # s, a Table 5.1 object (issue 14)
+TARGET_PLAN_MESH = 1.0  # s, a 1,000-face mesh
+TARGET_T_I = 5e-6  # s per iteration, IK checks included
 
 
-def plans(planner: HanderPlanner, scene) -> None:
+def yardstick() -> float | None:
+    """This machine's yardstick `total` [s] now, or None without ../shared/tools."""
+    if not YARDSTICK.is_file():
+        return None
+    spec = importlib.util.spec_from_file_location("yardstick", YARDSTICK)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return float(module.yardstick()["total"])
+
+
+def print_yardstick() -> float:
+    """Print the yardstick and the factor the targets scale by; returns the factor."""
+    y = yardstick()
+    if y is None:
+        print("yardstick: ../shared/tools/yardstick.py not found; targets unscaled")
+        return 1.0
+    scale = y / REFERENCE_YARDSTICK
+    print(f"yardstick total = {y:.3f} s (targets x {scale:.2f} on this machine)")
+    return scale
+
+
+def mesh_object() -> GraspObject:
+    """A 1,280-face watertight ellipsoid, 10 x 8 x 6 cm: a mesh with no analytic query."""
+    mesh = trimesh.creation.icosphere(subdivisions=3, radius=0.05)
+    mesh.vertices *= [1.0, 0.8, 0.6]
+    return object_from_mesh(mesh.vertices, mesh.faces, f"mesh_{len(mesh.faces)}_faces")
+
+
+def bench_objects() -> list[GraspObject]:
+    """The six Table 5.1 objects and `mesh_object()`."""
+    return [load_object(i) for i in KNOWN_OBJECT_IDS] + [mesh_object()]
+
+
+def object_pose(scene, obj: GraspObject) -> np.ndarray:
+    """X_BO of `obj` resting on the scene's table, in the hander's base frame."""
+    return invert_pose(scene.arm("hander").X_WB) @ scene.object_pose_on_table(obj.vertices)
+
+
+def plans(planner: HanderPlanner, scene, scale: float) -> None:
     print(
-        f"{'object':>15} {'plan [s]':>9} {'anneal [s]':>10} {'t_i [us]':>9} "
-        f"{'thesis/t_i':>10} {'rank1 eps':>9} {'IK':>3} {'grasps':>6}"
+        f"hander plan at n_h = {N_H}, K_h = 6; compiled: median of {RUNS}, numpy: one run; "
+        f"target <= {TARGET_PLAN * scale:.2f} s per object, {TARGET_PLAN_MESH * scale:.2f} s "
+        f"on the mesh, t_i <= {1e6 * TARGET_T_I * scale:.1f} us (scaled)"
+    )
+    print(
+        f"{'object':>22} {'compiled [s]':>12} {'numpy [s]':>9} {'ratio':>6} {'t_i [us]':>8} "
+        f"{'thesis/t_i':>10} {'rank1 eps':>9} {'grasps':>6}"
     )
     t_is = []
-    for object_id in KNOWN_OBJECT_IDS:
-        obj = load_object(object_id)
-        X_BO = invert_pose(scene.arm("hander").X_WB) @ scene.object_pose_on_table(obj.vertices)
+    for obj in bench_objects():
+        X_BO = object_pose(scene, obj)
+        walls, plan = [], None
+        for _ in range(RUNS):
+            start = time.perf_counter()
+            plan = planner.plan(obj, X_BO, HanderParams(n_iterations=N_H, k=6, seed=0))
+            walls.append(time.perf_counter() - start)
         start = time.perf_counter()
-        plan = planner.plan(obj, X_BO, HanderParams(n_iterations=N_H, k=6, seed=0))
-        wall = time.perf_counter() - start
+        planner.plan(obj, X_BO, HanderParams(n_iterations=N_H, k=6, seed=0, backend="numpy"))
+        wall_numpy = time.perf_counter() - start
+        wall = statistics.median(walls)
         t_i = plan.timing["annealing"] / plan.stats["iterations"]
         t_is.append(t_i)
-        best = plan.grasps[0].hander
+        eps = plan.grasps[0].hander.epsilon if plan.grasps else float("nan")
         print(
-            f"{object_id:>15} {wall:>9.2f} {plan.timing['annealing']:>10.2f} "
-            f"{1e6 * t_i:>9.1f} {THESIS_T_I / t_i:>10.0f} {best.epsilon:>9.3f} "
-            f"{'yes' if best.ik_feasible else 'no':>3} {len(plan.grasps):>6}"
+            f"{obj.name:>22} {wall:>12.2f} {wall_numpy:>9.2f} {wall_numpy / wall:>5.1f}x "
+            f"{1e6 * t_i:>8.1f} {THESIS_T_I / t_i:>10.0f} {eps:>9.3f} {len(plan.grasps):>4}/6"
         )
+        if plan.shortfall:
+            print(f"{'':>22} {plan.shortfall}")
     t_i = float(np.mean(t_is))
     print(
-        f"mean t_i = {1e6 * t_i:.1f} us per iteration (amortized over the batch, incl. IK "
-        f"checks), {THESIS_T_I / t_i:.0f}x faster than the thesis' 830 us"
+        f"mean t_i = {1e6 * t_i:.1f} us per iteration (compiled, amortized over the batch, "
+        f"incl. IK checks), {THESIS_T_I / t_i:.0f}x faster than the thesis' 830 us"
     )
 
 
@@ -60,7 +123,7 @@ def chains(scene, object_ids=("cube", "large_cylinder"), seeds=(0, 1, 2)) -> Non
     gripper = HanderPlanner.from_scene(scene).gripper
     for object_id in object_ids:
         obj = load_object(object_id)
-        X_BO = invert_pose(scene.arm("hander").X_WB) @ scene.object_pose_on_table(obj.vertices)
+        X_BO = object_pose(scene, obj)
         table = scene.table.top_plane_in(scene.arm("hander").X_WB @ X_BO)
         space = GraspStateSpace.for_grasp(obj, gripper)
         cost = HanderCostModel(obj, gripper, space, HeuristicWeights(), 8, table)
@@ -88,10 +151,12 @@ def chains(scene, object_ids=("cube", "large_cylinder"), seeds=(0, 1, 2)) -> Non
 
 
 def main() -> None:
+    scale = print_yardstick()
     scene = load_scene()
     planner = HanderPlanner.from_scene(scene)
-    plans(planner, scene)
+    plans(planner, scene, scale)
     chains(scene)
+    print_yardstick()
 
 
 if __name__ == "__main__":

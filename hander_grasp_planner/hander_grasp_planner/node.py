@@ -5,6 +5,13 @@ the core planner, and publishes the ranked result on handoff/ranked_grasps
 (transient local, so late subscribers such as arm_motion_planner get it). Names are
 relative (handoff_ros.graph): /plan_handoff in the default graph, /<ns>/plan_handoff
 when started with ``--ros-args -r __ns:=/<ns>``.
+
+Every request is bounded in time: its deadline (the request's, else the `deadline`
+parameter, else (D.1) of `handoff_core.deadline` from n) counts from its arrival, and
+past it the plan stops and is answered success=false with what was found so far.
+One request is planned at a time; up to `max_queue` wait in arrival order and any
+further one is refused at once with `busy` and its queue position
+(`handoff_ros.admission`).
 """
 
 from __future__ import annotations
@@ -15,20 +22,22 @@ import uuid
 
 import numpy as np
 import rclpy
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
 from hander_grasp_planner.receivers import ReceiverClients, ReceiverUnavailableError
 from handoff_core.algorithm1 import ReceiverJob, evaluate_pairs
-from handoff_core.errors import HandoffError
+from handoff_core.deadline import MAX_DEADLINE, Deadline, choose_deadline
+from handoff_core.errors import DeadlineExceededError, HandoffError
 from handoff_core.hander_planner import HanderParams, HanderPlanner
-from handoff_core.params import ParameterError
+from handoff_core.params import ParameterError, ReceiverParams
 from handoff_core.results import ReceiverEvaluation, rejection_summary
 from handoff_core.scene import load_scene
 from handoff_msgs.msg import RankedGrasps
 from handoff_msgs.srv import PlanHandoff
 from handoff_ros import conversions, graph, parameters
+from handoff_ros.admission import AdmissionQueue, BusyError, executor_threads
 from handoff_ros.markers import plan_markers
 from handoff_ros.parameters import ParameterSpec, values
 from handoff_ros.runtime import refuse, spin_node
@@ -65,6 +74,23 @@ PARAMETERS = [
         0.1,
         86400.0,
     ),
+    ParameterSpec(
+        "deadline",
+        0.0,
+        "Seconds a request may take from its arrival (queue wait included) when it gives no "
+        "deadline; 0: from its iterations, 30 s + 200 us per iteration (handoff_core.deadline).",
+        0.0,
+        MAX_DEADLINE,
+    ),
+    *parameters.mesh_policy_specs(),
+    ParameterSpec(
+        "max_queue",
+        4,
+        "Requests that may wait while one is planned; more are refused at once as busy.",
+        0,
+        64,
+        read_only=True,
+    ),
 ]
 
 
@@ -77,7 +103,9 @@ class HanderGraspPlannerNode(Node):
         self._scene = load_scene(p["scene"])
         self._arm_name = p["arm"]
         self._planner = HanderPlanner.from_scene(self._scene, self._arm_name)
-        self._lock = threading.Lock()
+        self._queue = AdmissionQueue(p["max_queue"])
+        self.executor_threads = executor_threads(p["max_queue"])
+        """Threads `handoff_ros.runtime.spin_node` gives the executor."""
         self._receivers = ReceiverClients(self, list(p["receiver_services"]))
         self._publisher = self.create_publisher(RankedGrasps, graph.RANKED_GRASPS, graph.RESULT_QOS)
         self._markers = self.create_publisher(MarkerArray, graph.MARKERS, graph.RESULT_QOS)
@@ -85,7 +113,8 @@ class HanderGraspPlannerNode(Node):
             PlanHandoff,
             graph.PLAN_HANDOFF,
             self._on_plan,
-            callback_group=MutuallyExclusiveCallbackGroup(),
+            qos_profile=graph.SERVICE_QOS,
+            callback_group=ReentrantCallbackGroup(),
         )
         service = self.resolve_service_name(graph.PLAN_HANDOFF)
         self.get_logger().info(
@@ -110,6 +139,20 @@ class HanderGraspPlannerNode(Node):
             raise parameters.in_ros_names(exc, ROLE) from exc
         return params
 
+    def _deadline_for(
+        self, request: PlanHandoff.Request, params: HanderParams, start: float
+    ) -> Deadline:
+        """The request's deadline from `start` (its arrival): the request's, the parameter's,
+        or (D.1) of its iterations n_h (+ K_h n_r with the receivers, one after the other)."""
+        iterations = params.n_iterations
+        if request.evaluate_pairs:
+            n_r = request.n_receiver if request.n_receiver > 0 else ReceiverParams().n_iterations
+            iterations += params.k * n_r
+        seconds = choose_deadline(
+            request.deadline, values(self, PARAMETERS)["deadline"], iterations
+        )
+        return Deadline(seconds, start=start)
+
     def _object_pose(self, request: PlanHandoff.Request) -> np.ndarray:
         """X_BO from the request pose (frame ids of handoff_core.scene; '' = the arm's base)."""
         stamped = request.object.pose
@@ -119,25 +162,43 @@ class HanderGraspPlannerNode(Node):
             stamped.header.frame_id, X, base, default=base, what="object.pose.header.frame_id"
         )
 
-    def _evaluate_pairs(self, request, plan, params: HanderParams, request_id: str) -> None:
+    def _evaluate_pairs(
+        self, request, plan, params: HanderParams, request_id: str, deadline: Deadline
+    ) -> None:
         """Algorithm 1 steps 3-7 (`algorithm1.evaluate_pairs`) with the receivers over DDS.
 
         The core builds the jobs (seeds, the hander's GWS parameters) and ranks; this
-        node's evaluator sends one request per job, all in flight, and converts back.
+        node's evaluator sends one request per job, all in flight, each with the time
+        left of `deadline` as its own, and waits at most until the deadline (or the
+        receiver timeout); then DeadlineExceededError names what was answered so far.
         """
         timeout = values(self, PARAMETERS)["receiver_timeout"]
 
         def over_dds(jobs: list[ReceiverJob]) -> list[ReceiverEvaluation]:
+            left = deadline.remaining()
+            if left <= 0.0:
+                raise deadline.exceeded("receivers", 0.0, found=_found(plan))
             requests = [conversions.receiver_request_msg(job, request) for job in jobs]
+            now = self.get_clock().now().nanoseconds * 1e-9
+            for r in requests:
+                r.deadline = left
+                r.deadline_clock = now + left
             self.get_logger().info(
                 f"[{request_id}] evaluating {len(requests)} hander grasps on "
-                f"{', '.join(self._receivers.services)}"
+                f"{', '.join(self._receivers.services)} ({left:.1f} s left)"
             )
+            wait = min(timeout, left)
+            try:
+                answers = self._receivers.evaluate_all(requests, wait)
+            except ReceiverUnavailableError as exc:
+                if deadline.passed() or (wait < timeout and exc.timed_out):
+                    raise _receivers_exceeded(deadline, plan, exc.answers, len(jobs)) from exc
+                raise
             evaluations = []
-            for answer, job in zip(
-                self._receivers.evaluate_all(requests, timeout), jobs, strict=True
-            ):
+            for answer, job in zip(answers, jobs, strict=True):
                 if not answer.response.success:
+                    if answer.response.deadline_exceeded:
+                        raise _receivers_exceeded(deadline, plan, answers, len(jobs))
                     raise HandoffError(
                         f"{answer.service} refused hander grasp {answer.index + 1}: "
                         f"{answer.response.message}"
@@ -153,35 +214,46 @@ class HanderGraspPlannerNode(Node):
         start = time.monotonic()
         request_id = uuid.uuid4().hex[:8]
         log = self.get_logger()
+        plan = None
         try:
-            obj = conversions.object_from_msg(request.object)
-            X_BO = self._object_pose(request)
             params = self._params_for(request)
-            log.info(
-                f"[{request_id}] planning {obj.name}: n_h={params.n_iterations} "
-                f"K_h={params.k} seed={params.seed}"
-            )
-            period = values(self, PARAMETERS)["progress_period"]
-            last = [0.0]
+            deadline = self._deadline_for(request, params, start)
+            with self._queue.turn(deadline) as ahead:
+                response.queue_position = ahead
+                policy = parameters.mesh_policy_from(values(self, PARAMETERS))
+                obj = conversions.object_from_msg(request.object, policy)
+                X_BO = self._object_pose(request)
+                log.info(
+                    f"[{request_id}] planning {obj.name}: n_h={params.n_iterations} "
+                    f"K_h={params.k} seed={params.seed} deadline {deadline.seconds:.3g} s"
+                    + (f" (waited {deadline.elapsed():.2f} s behind {ahead})" if ahead else "")
+                )
+                period = values(self, PARAMETERS)["progress_period"]
+                last = [0.0]
 
-            def progress(stage: str, fraction: float, best: float) -> None:
-                if not rclpy.ok():
-                    raise HandoffError("hander_grasp_planner is shutting down")
-                now = time.monotonic()
-                if now - last[0] >= period or fraction >= 1.0:
-                    last[0] = now
-                    log.info(f"[{request_id}] {stage}: {100 * fraction:5.1f}% best cost {best:.4g}")
+                def progress(stage: str, fraction: float, best: float) -> None:
+                    if not rclpy.ok():
+                        raise HandoffError("hander_grasp_planner is shutting down")
+                    now = time.monotonic()
+                    if now - last[0] >= period or fraction >= 1.0:
+                        last[0] = now
+                        log.info(
+                            f"[{request_id}] {stage}: {100 * fraction:5.1f}% best cost {best:.4g}"
+                        )
 
-            with self._lock:
-                plan = self._planner.plan(obj, X_BO, params, progress=progress)
+                plan = self._planner.plan(obj, X_BO, params, progress=deadline.progress(progress))
+                if deadline.passed():
+                    raise deadline.exceeded("closing and GWS", 1.0, found=_found(plan))
                 if request.evaluate_pairs and plan.grasps:
-                    self._evaluate_pairs(request, plan, params, request_id)
+                    self._evaluate_pairs(request, plan, params, request_id, deadline)
         except Exception as exc:
+            if isinstance(exc, BusyError):
+                response.busy = True
+                response.queue_position = exc.position
+            if isinstance(exc, DeadlineExceededError) and plan is not None:
+                response.result = self._result_msg(plan, request, obj, request_id)
             return refuse(response, exc, log, request_id, (ReceiverUnavailableError,))
-        result = conversions.plan_to_msg(plan, request.object, self._arm_name)
-        result.header.stamp = self.get_clock().now().to_msg()
-        result.header.frame_id = "object"
-        result.request_id = request_id
+        result = self._result_msg(plan, request, obj, request_id)
         response.result = result
         response.success = bool(plan.grasps)
         best = plan.grasps[0] if plan.grasps else None
@@ -202,12 +274,53 @@ class HanderGraspPlannerNode(Node):
                 f"q_h {best.q_h:.3f}, epsilon {best.hander.epsilon:.3g}"
             )
         self._publisher.publish(result)
+        # Markers are for people: built and published after the answer, not before it.
+        threading.Thread(
+            target=self._publish_markers, args=(result, obj, request_id), daemon=True
+        ).start()
+        log.info(f"[{request_id}] {response.message}")
+        return response
+
+    def _publish_markers(self, result: RankedGrasps, obj, request_id: str) -> None:
+        """Publish the plan's markers (handoff/markers); a failure is logged, never raised."""
         try:
             self._markers.publish(plan_markers(result, obj=obj))
         except HandoffError as exc:
-            log.warning(f"[{request_id}] no markers: {exc}")
-        log.info(f"[{request_id}] {response.message}")
-        return response
+            self.get_logger().warning(f"[{request_id}] no markers: {exc}")
+        except Exception as exc:  # the context may be shutting down
+            self.get_logger().warning(f"[{request_id}] markers not published: {exc}")
+
+    def _result_msg(self, plan, request, obj, request_id: str) -> RankedGrasps:
+        """The RankedGrasps of `plan`, stamped now, in the object frame."""
+        result = conversions.plan_to_msg(plan, request.object, self._arm_name)
+        result.header.stamp = self.get_clock().now().to_msg()
+        result.header.frame_id = "object"
+        result.request_id = request_id
+        return result
+
+
+def _found(plan) -> str:
+    """What a plan stopped at its deadline had found, for the refusal's message."""
+    if not plan.grasps:
+        return f"no hander grasp accepted ({len(plan.rejected)} rejected)"
+    return (
+        f"{len(plan.grasps)} hander grasps found (best q_h {plan.grasps[0].q_h:.3f}), "
+        "returned in result"
+    )
+
+
+def _receivers_exceeded(
+    deadline: Deadline, plan, answers: list, n_jobs: int
+) -> DeadlineExceededError:
+    """The deadline passed while the receivers evaluated: what they and the hander found."""
+    done = [a for a in answers if a.response.success]
+    best = max((a.response.q_r for a in done), default=float("nan"))
+    found = f"{_found(plan)}; {len(done)} of {n_jobs} receiver evaluations answered"
+    if done:
+        found += f" (best Q_r {best:.3f})"
+    return deadline.exceeded(
+        "receivers", len(done) / max(n_jobs, 1), best, found=found + ", pairs not ranked"
+    )
 
 
 def main(args: list[str] | None = None) -> None:

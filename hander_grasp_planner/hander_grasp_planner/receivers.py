@@ -15,10 +15,20 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 
 from handoff_msgs.srv import EvaluateReceiverGrasps
+from handoff_ros.graph import SERVICE_QOS
 
 
 class ReceiverUnavailableError(RuntimeError):
-    """A receiver service is absent or did not answer in time."""
+    """A receiver service is absent or did not answer in time.
+
+    `timed_out`: some requests got no answer within the timeout; `answers`: the
+    answers that did arrive (`ReceiverAnswer`), in request order.
+    """
+
+    def __init__(self, message: str, timed_out: bool = False, answers: list | None = None) -> None:
+        super().__init__(message)
+        self.timed_out = timed_out
+        self.answers = answers or []
 
 
 @dataclass
@@ -38,7 +48,9 @@ class ReceiverClients:
             raise ValueError("at least one receiver service is needed")
         group = ReentrantCallbackGroup()
         self._clients = [
-            node.create_client(EvaluateReceiverGrasps, name, callback_group=group)
+            node.create_client(
+                EvaluateReceiverGrasps, name, qos_profile=SERVICE_QOS, callback_group=group
+            )
             for name in services
         ]
         # Absolute names for messages (a client's srv_name is the name as given, maybe relative).
@@ -89,6 +101,11 @@ class ReceiverClients:
         done.wait(max(0.0, deadline - time.monotonic()))
         late = [(i, c) for i, c, f in pending if not f.done()]
         if late:
+            answered = [
+                ReceiverAnswer(i, self._names[c], f.result())
+                for i, c, f in pending
+                if f.done() and f.exception() is None
+            ]
             for _, client, future in pending:
                 if not future.done():
                     client.remove_pending_request(future)
@@ -96,7 +113,9 @@ class ReceiverClients:
             names = sorted({self._names[c] for _, c in late})
             raise ReceiverUnavailableError(
                 f"{len(late)} of {len(requests)} receiver evaluations got no answer within "
-                f"{timeout:.1f} s from {', '.join(names)} (service stopped or too slow)"
+                f"{timeout:.1f} s from {', '.join(names)} (service stopped or too slow)",
+                timed_out=True,
+                answers=answered,
             )
         answers = []
         for i, client, future in pending:

@@ -26,6 +26,7 @@ the integration tests use.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from dataclasses import replace
@@ -77,6 +78,18 @@ def add_graph_arguments(parser: argparse.ArgumentParser) -> None:
         "hander_grasp_planner:n_hander:=20000; repeatable",
     )
     parser.add_argument(
+        "--respawn",
+        default="",
+        metavar="NODE[,NODE]",
+        help="nodes (labels or packages) started again when they die, as launch's respawn",
+    )
+    parser.add_argument(
+        "--network",
+        action="store_true",
+        help="let the graph be discovered beyond this host (ROS_AUTOMATIC_DISCOVERY_RANGE as "
+        "set, ROS's default SUBNET if unset); default: LOCALHOST only",
+    )
+    parser.add_argument(
         "--ready-timeout", type=float, default=120.0, help="seconds for the graph to come up"
     )
     parser.add_argument(
@@ -84,8 +97,32 @@ def add_graph_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+DISCOVERY_RANGE = "ROS_AUTOMATIC_DISCOVERY_RANGE"
+
+
+def discovery_scope(network: bool, environ: dict[str, str] | None = None) -> str:
+    """Set the discovery range of this process and the children it starts; a description.
+
+    Without `network` the graph is discovered on this host only (LOCALHOST); with it the
+    environment's range stands (ROS's default SUBNET when unset; ROS_STATIC_PEERS adds
+    peers). Secure a graph on a network with SROS2 enclaves (README).
+    """
+    env = os.environ if environ is None else environ
+    if network:
+        return f"discovery range {env.get(DISCOVERY_RANGE, 'SUBNET (ROS default)')}"
+    previous = env.get(DISCOVERY_RANGE)
+    env[DISCOVERY_RANGE] = "LOCALHOST"
+    if previous and previous != "LOCALHOST":
+        return f"discovery range LOCALHOST (was {previous}; --network keeps it)"
+    return "discovery range LOCALHOST (--network to be seen from other hosts)"
+
+
 def graph_options(args: argparse.Namespace, echo: TextIO | None) -> GraphOptions:
-    """GraphOptions of parsed `add_graph_arguments` options (BringupError if malformed)."""
+    """GraphOptions of parsed `add_graph_arguments` options (BringupError if malformed).
+
+    Also sets the discovery range (`discovery_scope`) before any node or client starts.
+    """
+    args.discovery = discovery_scope(getattr(args, "network", False))
     nodes = tuple(n.strip() for n in args.nodes.split(",") if n.strip())
     topics = tuple(t.strip() for t in args.record_topics.split(",") if t.strip())
     return replace(
@@ -100,6 +137,7 @@ def graph_options(args: argparse.Namespace, echo: TextIO | None) -> GraphOptions
         parameters=_parameter_option(args.param),
         ready_timeout=args.ready_timeout,
         stop_timeout=args.stop_timeout,
+        respawn=tuple(n.strip() for n in getattr(args, "respawn", "").split(",") if n.strip()),
         echo=echo,
     )
 
@@ -127,6 +165,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             graph = Graph(graph_options(args, None if args.quiet else sys.stdout))
             graph.start()
             say(f"started {', '.join(s.label for s in graph.specs)}; logs in {graph.log_dir}")
+            say(args.discovery)
             graph.wait_ready()
         except BringupError as exc:
             say(f"error: {exc}")
@@ -137,9 +176,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         died = False
         try:
             while not stop.wait(0.2):
+                respawned = len(graph.respawned)
                 for exit_ in graph.check():
                     died = True
                     say(exit_.describe())
+                for label in graph.respawned[respawned:]:
+                    say(f"started {label} again (--respawn)")
                 if not graph.supervisor.running():
                     say("every node has exited")
                     break

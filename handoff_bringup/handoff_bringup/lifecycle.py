@@ -4,7 +4,9 @@ Every process runs under :class:`handoff_bringup.supervisor.Supervisor` (its own
 output to a log file); readiness is :mod:`handoff_bringup.readiness`. A node that dies
 is reported with its exit status and its last output lines; stopping goes in reverse
 start order (SIGINT, then SIGTERM, then SIGKILL after ``stop_timeout`` s each), so the
-recorder, started first, stops last and closes the bag.
+recorder, started first, stops last and closes the bag. A node named in the options'
+``respawn`` is started again when it dies (as launch's ``respawn``), at most
+``max_respawns`` times.
 """
 
 from __future__ import annotations
@@ -47,6 +49,7 @@ class Graph:
         self._node = node
         self.probe: GraphProbe | None = None
         self.exits: list[ChildExit] = []
+        self.respawned: list[str] = []
 
     def name(self, relative: str) -> str:
         """The absolute name of a topic or service of handoff_ros.graph in this graph."""
@@ -103,8 +106,24 @@ class Graph:
         )
 
     def check(self) -> list[ChildExit]:
-        """Nodes that died since the last check (each reported once)."""
-        return self.supervisor.poll()
+        """Nodes that died since the last check (each reported once); those to respawn are
+        started again (`respawned` lists them, in order)."""
+        deaths = self.supervisor.poll()
+        for death in deaths:
+            if self.respawns(death.label):
+                try:
+                    self.supervisor.restart(death.label)
+                except SupervisorError as exc:
+                    raise BringupError(str(exc)) from exc
+                self.respawned.append(death.label)
+        return deaths
+
+    def respawns(self, label: str) -> bool:
+        """The node `label` is to be restarted when it dies (and has restarts left)."""
+        spec = next((s for s in self.specs if s.label == label), None)
+        if spec is None or not ({label, spec.package} & set(self.options.respawn)):
+            return False
+        return self.supervisor.restarts.get(label, 0) < self.options.max_respawns
 
     def dead(self) -> list[ChildExit]:
         """Every node that died so far."""

@@ -168,6 +168,9 @@ class Recorder(Node):
             ros_distro=ros_distro(),
         )
         self.received = 0
+        self.lost = 0
+        """Messages not written because the bag could not be written (a full disk)."""
+        self.write_error: OSError | None = None
         self._recorded: dict[str, Any] = {}
         self._skipped: set[str] = set()
         self._closed = False
@@ -234,7 +237,19 @@ class Recorder(Node):
             return
         log_time = self.get_clock().now().nanoseconds
         publish_time = int(info.get("source_timestamp") or 0) or log_time
-        self.writer.write(topic, msg_type, data, log_time, publish_time)
+        if self.write_error is not None:
+            self.lost += 1
+            return
+        try:
+            self.writer.write(topic, msg_type, data, log_time, publish_time)
+        except OSError as exc:  # a full disk and the like: stop writing, keep what is there
+            self.write_error = exc
+            self.lost += 1
+            self.get_logger().error(
+                f"Cannot write bag {self.bag_path}: {exc.strerror or exc}; recording stopped: "
+                "the bag stays readable up to its last complete chunk"
+            )
+            return
         self.received += 1
 
     def drain(self, executor: SingleThreadedExecutor, max_seconds: float = 2.0) -> None:
@@ -246,10 +261,25 @@ class Recorder(Node):
             executor.spin_once(timeout_sec=0.05)
             idle_passes = idle_passes + 1 if self.received == before else 0
 
-    def close(self) -> BagSummary:
-        """Stop recording and close the bag; log the bag path and per-topic counts."""
+    def close(self) -> BagSummary | None:
+        """Stop recording and close the bag; log the bag path and per-topic counts.
+
+        None when the bag could not be finished (a write failed, e.g. the disk is full):
+        its file then ends after its last complete chunk, and metadata.yaml (replaced
+        atomically) describes the chunks written before.
+        """
         self._closed = True
-        summary = self.writer.close()
+        try:
+            summary = self.writer.close()
+        except OSError as exc:
+            self.write_error = self.write_error or exc
+        if self.write_error is not None:
+            why = self.write_error.strerror or self.write_error
+            self.get_logger().error(
+                f"Bag {self.bag_path} is incomplete ({why}, {self.lost} messages not written): "
+                "readable up to its last complete chunk"
+            )
+            return None
         counts = ", ".join(f"{t}: {n}" for t, n in sorted(summary.topic_message_counts.items()))
         self.get_logger().info(
             f"Bag {summary.path} closed: {summary.message_count} messages ({counts or 'none'})"
@@ -258,7 +288,8 @@ class Recorder(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the recorder until SIGINT/SIGTERM; return the process exit code."""
+    """Run the recorder until SIGINT/SIGTERM; return the process exit code (1: the bag
+    could not be written completely, e.g. a full disk)."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     with StopSignal() as stop:
         try:
@@ -274,11 +305,11 @@ def main(args: list[str] | None = None) -> int:
                 executor.spin_once(timeout_sec=0.1)
             node.drain(executor)
         finally:
-            node.close()
+            complete = node.close() is not None
             executor.remove_node(node)
             node.destroy_node()
             rclpy.try_shutdown()
-    return 0
+    return 0 if complete else 1
 
 
 if __name__ == "__main__":

@@ -65,7 +65,9 @@ class GraphOptions:
     with a namespace all under it); config_dir: parameter files (default: handoff_core's
     config directory); log_dir: node logs (default ``<bag_dir>/<bag_name>.logs``);
     parameters: extra ``-p NAME:=VALUE`` per node label or package; ready_timeout /
-    stop_timeout [s]; echo: stream to copy node output to (prefixed with the node's
+    stop_timeout [s]; respawn: labels or packages of the nodes restarted when they die
+    (as launch's ``respawn``), at most `max_respawns` times each; echo: stream to copy node
+    output to (prefixed with the node's
     label), None for silence.
     """
 
@@ -81,6 +83,8 @@ class GraphOptions:
     parameters: dict[str, dict[str, str]] = field(default_factory=dict)
     ready_timeout: float = 120.0
     stop_timeout: float = 5.0
+    respawn: tuple[str, ...] = ()
+    max_respawns: int = 5
     echo: TextIO | None = None
 
 

@@ -88,6 +88,7 @@ class Child:
         env: dict[str, str],
         cwd: Path | None,
         echo: TextIO | None,
+        append: bool = False,
     ) -> None:
         self.label = label
         self.command = list(command)
@@ -97,7 +98,7 @@ class Child:
         self._echo = echo
         self._lock = threading.Lock()
         self._listeners: list[Callable[[str, str], None]] = []
-        self._log = log_path.open("w", encoding="utf-8")
+        self._log = log_path.open("a" if append else "w", encoding="utf-8")
         try:
             self.proc = subprocess.Popen(
                 self.command,
@@ -198,6 +199,8 @@ class Supervisor:
         self.stop_timeout = stop_timeout
         self.children: list[Child] = []
         self.exits: dict[str, ChildExit] = {}
+        self.restarts: dict[str, int] = {}
+        """How many times each child was restarted (`restart`)."""
         self._reported: set[str] = set()
 
     def start(self, label: str, command: Sequence[str]) -> Child:
@@ -206,6 +209,20 @@ class Supervisor:
             raise SupervisorError(f"a child named {label!r} is already running")
         child = Child(label, command, self.log_dir / f"{label}.log", self.env, self.cwd, self.echo)
         self.children.append(child)
+        return child
+
+    def restart(self, label: str) -> Child:
+        """Start the dead child `label` again with its command, in its place in the start
+        order; its log file goes on. SupervisorError if it is still running."""
+        old = self.child(label)
+        if old.alive():
+            raise SupervisorError(f"{label} is still running")
+        self._collect()
+        child = Child(label, old.command, old.log_path, self.env, self.cwd, self.echo, append=True)
+        self.children[self.children.index(old)] = child
+        self.exits.pop(label, None)
+        self._reported.discard(label)
+        self.restarts[label] = self.restarts.get(label, 0) + 1
         return child
 
     def child(self, label: str) -> Child:

@@ -18,8 +18,9 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from handoff_core.errors import HandoffError, ObjectError, TrajectoryError
+from handoff_core.mesh_policy import MeshPolicy
 from handoff_core.motion.trajectory import Trajectory
-from handoff_core.objects import GraspObject, load_object, object_from_mesh
+from handoff_core.objects import KNOWN_OBJECT_IDS, GraspObject, load_object, object_from_mesh
 from handoff_core.results import (
     Contact,
     GraspResult,
@@ -84,18 +85,37 @@ def matrix_to_pose(X: np.ndarray) -> Pose:
     )
 
 
-def object_from_msg(msg: ObjectDescription) -> GraspObject:
-    """The object a request names: a known id, a mesh file, or an inline mesh."""
-    scale = msg.mesh_scale if msg.mesh_scale > 0.0 else 1.0
+def object_from_msg(msg: ObjectDescription, policy: MeshPolicy | None = None) -> GraspObject:
+    """The object a request names: a known id, a mesh file, or an inline mesh.
+
+    Mesh files are read only as `policy` allows (`handoff_core.mesh_policy`: under its
+    roots, within its size limit; default `MeshPolicy.default()`), inline meshes only
+    within its face and vertex limits. mesh_scale: 0 means 1; otherwise a finite number > 0.
+    """
+    policy = policy if policy is not None else MeshPolicy.default()
+    if msg.mesh_scale == 0.0:
+        scale = 1.0
+    elif math.isfinite(msg.mesh_scale) and msg.mesh_scale > 0.0:
+        scale = msg.mesh_scale
+    else:
+        raise ObjectError(
+            f"object.mesh_scale must be 0 (1.0) or a finite number > 0, got {msg.mesh_scale!r}"
+        )
     if msg.source == ObjectDescription.SOURCE_KNOWN_ID:
         if not msg.id:
             raise ObjectError("object.id is empty (source SOURCE_KNOWN_ID)")
+        if msg.id not in KNOWN_OBJECT_IDS:
+            raise ObjectError(
+                f"unknown object id {msg.id[:64]!r}: known ids are {', '.join(KNOWN_OBJECT_IDS)} "
+                "(a mesh file is source SOURCE_MESH_FILE)"
+            )
         return load_object(msg.id)
     if msg.source == ObjectDescription.SOURCE_MESH_FILE:
         if not msg.mesh_path:
             raise ObjectError("object.mesh_path is empty (source SOURCE_MESH_FILE)")
-        return load_object(msg.mesh_path, scale=scale)
+        return load_object(policy.resolve(msg.mesh_path), scale=scale)
     if msg.source == ObjectDescription.SOURCE_INLINE_MESH:
+        policy.check_inline(len(msg.mesh.vertices), len(msg.mesh.triangles))
         vertices = np.array([[v.x, v.y, v.z] for v in msg.mesh.vertices], dtype=float) * scale
         faces = np.array([list(t.vertex_indices) for t in msg.mesh.triangles], dtype=np.int64)
         return object_from_mesh(vertices.reshape(-1, 3), faces.reshape(-1, 3), msg.id or "mesh")
@@ -398,20 +418,24 @@ def execution_result_msg(event: DriverEvent, stamp: Time) -> ExecutionResult:
 
 
 def reset_request(
-    msg: ObjectDescription, scene: Scene, hander: str = "hander"
+    msg: ObjectDescription,
+    scene: Scene,
+    hander: str = "hander",
+    policy: MeshPolicy | None = None,
 ) -> tuple[GraspObject, np.ndarray | None]:
     """(object, X_WO) of a ResetScene request.
 
-    The object: as ObjectDescription says; a known-id request with an empty id means the
-    scene's default object. The pose: in the frame named by pose.header.frame_id, in the
-    frame-id convention of handoff_core.scene ("world", "<arm>" or "<arm>_base", "" the
-    `hander` arm's base, as for plan_handoff). An all-zero orientation (an unset pose)
+    The object: as ObjectDescription says (mesh files and inline meshes as `policy`
+    allows); a known-id request with an empty id means the scene's default object. The
+    pose: in the frame named by pose.header.frame_id, in the frame-id convention of
+    handoff_core.scene ("world", "<arm>" or "<arm>_base", "" the `hander` arm's base, as
+    for plan_handoff). An all-zero orientation (an unset pose)
     puts the object at rest on the table at the scene's rest position instead.
     """
     if msg.source == ObjectDescription.SOURCE_KNOWN_ID and not msg.id:
         obj = load_object(scene.object_spec)
     else:
-        obj = object_from_msg(msg)
+        obj = object_from_msg(msg, policy)
     o = msg.pose.pose.orientation
     if o.x == 0.0 and o.y == 0.0 and o.z == 0.0 and o.w == 0.0:
         return obj, None

@@ -99,6 +99,10 @@ JOINT_STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 """What the driver publishes joint states with (reliable: every subscriber matches)."""
 JOINT_STATE_SUBSCRIPTION_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
 """Joint state subscriptions: best effort matches reliable and best-effort publishers."""
+SERVICE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+"""The planners' services and their clients: a request queue deep enough that a burst of
+requests (20 clients, or K_h receiver evaluations at once) is never dropped by the
+middleware before the node takes it (the rmw default keeps the last 10)."""
 SERVICE_EVENT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 """Service introspection events (``<service>/_service_event``), for the recorder."""
 

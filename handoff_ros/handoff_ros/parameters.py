@@ -24,6 +24,13 @@ from rclpy.node import Node
 
 from handoff_core.errors import PlanningError
 from handoff_core.heuristics import HeuristicWeights
+from handoff_core.mesh_policy import (
+    DEFAULT_MAX_FACES,
+    DEFAULT_MAX_FILE_BYTES,
+    DEFAULT_MAX_VERTICES,
+    MeshPolicy,
+    default_roots,
+)
 from handoff_core.params import RANGES, ParameterError, SearchParams
 
 
@@ -153,3 +160,38 @@ def weights_from(p: Mapping[str, Any], names: Sequence[str]) -> HeuristicWeights
 def in_ros_names(exc: ParameterError, role: str) -> PlanningError:
     """The refusal `exc` naming the node's parameter (or request field) too."""
     return PlanningError(f"parameter {ros_name(exc.name, role)}: {exc}")
+
+
+def mesh_policy_specs() -> list[ParameterSpec]:
+    """The parameters of a node's `handoff_core.mesh_policy.MeshPolicy`."""
+    return [
+        ParameterSpec(
+            "mesh_roots",
+            default_roots(),
+            "Directories whose files a request may name as object.mesh_path (symlinks and "
+            "'..' resolved); default: the config directory and ~/.local/share/handoff.",
+        ),
+        ParameterSpec(
+            "max_mesh_file_bytes",
+            DEFAULT_MAX_FILE_BYTES,
+            "Largest mesh file a request may name [bytes].",
+            1,
+            2**40,
+        ),
+        ParameterSpec(
+            "max_mesh_faces", DEFAULT_MAX_FACES, "Largest inline mesh [triangles].", 1, 10**8
+        ),
+        ParameterSpec(
+            "max_mesh_vertices", DEFAULT_MAX_VERTICES, "Largest inline mesh [vertices].", 1, 10**8
+        ),
+    ]
+
+
+def mesh_policy_from(p: Mapping[str, Any]) -> MeshPolicy:
+    """The MeshPolicy of the declared `mesh_policy_specs` values `p`."""
+    return MeshPolicy.of(
+        [str(r) for r in p["mesh_roots"]],
+        int(p["max_mesh_file_bytes"]),
+        int(p["max_mesh_faces"]),
+        int(p["max_mesh_vertices"]),
+    )

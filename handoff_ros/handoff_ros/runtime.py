@@ -23,6 +23,9 @@ def spin_node(
 ) -> None:
     """Create the node with `factory` and spin it on a multi-threaded executor.
 
+    The executor has `num_threads` threads, or the node's `executor_threads` attribute
+    when it has one (a node with a bounded request queue, `handoff_ros.admission`).
+
     SIGINT and SIGTERM (:class:`handoff_ros.signals.StopSignal`) and an external
     shutdown end the spin quietly. The context is shut down first, so that long
     callbacks watching ``rclpy.ok()`` give up; then the node's optional `shutdown()`
@@ -33,7 +36,10 @@ def spin_node(
     with StopSignal() as stop:
         try:
             node = factory()
-            executor = MultiThreadedExecutor(num_threads=num_threads)
+            # A node may need more threads than the default (its `executor_threads`).
+            executor = MultiThreadedExecutor(
+                num_threads=getattr(node, "executor_threads", num_threads)
+            )
             executor.add_node(node)
             while not stop.is_set() and rclpy.ok():
                 executor.spin_once(timeout_sec=SPIN_PERIOD)

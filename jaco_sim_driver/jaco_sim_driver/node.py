@@ -20,6 +20,8 @@ handoff_core.sim.SimDriver, stepped in real time on its own thread.
 
 from __future__ import annotations
 
+import math
+
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -34,7 +36,13 @@ from handoff_core.sim.world import SimParams
 from handoff_msgs.msg import ExecutionResult
 from handoff_msgs.srv import GripperCommand, ResetScene
 from handoff_ros import conversions, graph
-from handoff_ros.parameters import ParameterSpec, declare, values
+from handoff_ros.parameters import (
+    ParameterSpec,
+    declare,
+    mesh_policy_from,
+    mesh_policy_specs,
+    values,
+)
 from handoff_ros.runtime import spin_node
 
 PARAMETERS = [
@@ -53,7 +61,10 @@ PARAMETERS = [
         "finger_force", 0.0, "Per-finger force limit [N] (0: rated grip force / 3).", 0.0, 200.0
     ),
     ParameterSpec("gripper_timeout", 4.0, "Longest closing before giving up [s].", 0.5, 60.0),
+    *mesh_policy_specs(),
 ]
+MAX_EFFORT = 200.0
+"""Largest per-finger force limit a gripper command may ask for [N] (as finger_force)."""
 
 
 class JacoSimDriverNode(Node):
@@ -168,6 +179,13 @@ class JacoSimDriverNode(Node):
             service = self.resolve_service_name(graph.gripper_command(arm))
             response.message = f"request for arm {request.arm!r} sent to {service}"
             return response
+        if not (math.isfinite(request.max_effort) and request.max_effort <= MAX_EFFORT):
+            response.success = False
+            response.message = (
+                f"max_effort must be a finite force <= {MAX_EFFORT:g} N "
+                f"(<= 0: the rated grip force), got {request.max_effort!r}"
+            )
+            return response
         if request.command not in (GripperCommand.Request.OPEN, GripperCommand.Request.CLOSE):
             response.success = False
             response.message = f"command {request.command} is neither OPEN (0) nor CLOSE (1)"
@@ -191,7 +209,8 @@ class JacoSimDriverNode(Node):
         self, request: ResetScene.Request, response: ResetScene.Response
     ) -> ResetScene.Response:
         try:
-            obj, X_WO = conversions.reset_request(request.object, self._scene)
+            policy = mesh_policy_from(values(self, PARAMETERS))
+            obj, X_WO = conversions.reset_request(request.object, self._scene, policy=policy)
             response.message = self._driver.reset(obj, X_WO)
             response.success = True
         except HandoffError as exc:

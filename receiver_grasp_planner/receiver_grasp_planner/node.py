@@ -5,6 +5,12 @@ around the held object (eqs 3.6-3.8), closes and GWS-scores the top K_r, tests
 the convex hulls of both grippers (§3.3.2) and answers the ranked pairs and
 Q_r (eq 3.9). Several instances may run (under namespaces) to share the work
 of one /plan_handoff request.
+
+Every evaluation is bounded in time: its deadline (the request's, else the `deadline`
+parameter, else (D.1) of `handoff_core.deadline` from n_r) counts from when the
+evaluation starts; past it the annealing stops and the answer is success=false with
+`deadline_exceeded` and what was found so far. Requests are evaluated one at a time,
+in arrival order (the service's queue holds `graph.SERVICE_QOS` depth).
 """
 
 from __future__ import annotations
@@ -14,9 +20,11 @@ import time
 import uuid
 from pathlib import Path
 
+import rclpy
 from rclpy.node import Node
 
-from handoff_core.errors import GripperError
+from handoff_core.deadline import MAX_DEADLINE, Deadline, choose_deadline
+from handoff_core.errors import DeadlineExceededError, GripperError, HandoffError
 from handoff_core.gripper import GripperModel, load_gripper
 from handoff_core.params import ParameterError
 from handoff_core.paths import config_path
@@ -44,6 +52,15 @@ PARAMETERS = [
         "G of eq 3.8 [rad] between the approach axes; NaN: from the scene's arm placement.",
     ),
     *parameters.weight_specs(WEIGHTS),
+    *parameters.mesh_policy_specs(),
+    ParameterSpec(
+        "deadline",
+        0.0,
+        "Seconds an evaluation may take when the request gives no deadline; 0: from n_r, "
+        "30 s + 200 us per iteration (handoff_core.deadline).",
+        0.0,
+        MAX_DEADLINE,
+    ),
 ]
 
 
@@ -59,7 +76,10 @@ class ReceiverGraspPlannerNode(Node):
         self._planner = ReceiverPlanner(load_gripper(gripper_file))
         self._grippers: dict[str, GripperModel] = {}
         self._service = self.create_service(
-            EvaluateReceiverGrasps, graph.EVALUATE_RECEIVER_GRASPS, self._on_evaluate
+            EvaluateReceiverGrasps,
+            graph.EVALUATE_RECEIVER_GRASPS,
+            self._on_evaluate,
+            qos_profile=graph.SERVICE_QOS,
         )
         introspect(self, self._service)
         service = self.resolve_service_name(graph.EVALUATE_RECEIVER_GRASPS)
@@ -105,13 +125,40 @@ class ReceiverGraspPlannerNode(Node):
         tag = uuid.uuid4().hex[:6]
         log = self.get_logger()
         try:
-            obj = conversions.object_from_msg(request.object)
+            params = self._params_for(request)
+            seconds = choose_deadline(
+                request.deadline, values(self, PARAMETERS)["deadline"], params.n_iterations
+            )
+            if request.deadline_clock > 0.0:  # the hander's deadline on the ROS clock
+                left = request.deadline_clock - self.get_clock().now().nanoseconds * 1e-9
+                seconds = min(seconds, max(left, 0.0))
+            deadline = Deadline(seconds, start=start)
+            deadline.check("the queue", found="the hander's deadline passed before it started")
+            policy = parameters.mesh_policy_from(values(self, PARAMETERS))
+            obj = conversions.object_from_msg(request.object, policy)
             hander = conversions.grasp_from_msg(request.hander_grasp, "hander_grasp")
             hander_gripper = self._hander_gripper(hander.gripper)
-            params = self._params_for(request)
-            log.info(f"[{tag}] {obj.name}: n_r={params.n_iterations} K_r={params.k}")
-            evaluation = self._planner.evaluate(obj, hander, hander_gripper, params)
+            log.info(
+                f"[{tag}] {obj.name}: n_r={params.n_iterations} K_r={params.k} "
+                f"deadline {seconds:.3g} s"
+            )
+
+            def progress(_stage: str, _fraction: float, _best: float) -> None:
+                if not rclpy.ok():
+                    raise HandoffError("receiver_grasp_planner is shutting down")
+
+            evaluation = self._planner.evaluate(
+                obj, hander, hander_gripper, params, progress=deadline.progress(progress)
+            )
+            if deadline.passed():
+                raise deadline.exceeded(
+                    "closing, GWS and hulls",
+                    1.0,
+                    found=f"{len(evaluation.pairs)} receiving grasps, Q_r {evaluation.Q_r:.3f}",
+                )
         except Exception as exc:
+            response.deadline_exceeded = isinstance(exc, DeadlineExceededError)
+            response.seconds = time.monotonic() - start
             return refuse(response, exc, log, tag)
         conversions.evaluation_to_response(evaluation, response)
         response.seconds = time.monotonic() - start

@@ -286,3 +286,96 @@ def test_recorder_refuses_an_existing_bag(recording: Recording) -> None:
     assert proc.returncode == 1
     assert "already exists and is not empty" in proc.stderr + proc.stdout
     assert len(list(read_bag(recording.bag))) == 12  # untouched
+
+
+def independent_messages(mcap_path: Path) -> list[tuple[str, bytes]]:
+    """(topic, data) of every message the mcap library's own reader gets from the file, up to
+    where the file stops being readable (a bag cut short ends in a partial record)."""
+    from mcap.reader import NonSeekingReader
+
+    out: list[tuple[str, bytes]] = []
+    with open(mcap_path, "rb") as f:
+        try:
+            reader = NonSeekingReader(f)
+            for _schema, channel, message in reader.iter_messages(log_time_order=False):
+                out.append((channel.topic, message.data))
+        except Exception:  # the truncated end: everything before it was read
+            pass
+    return out
+
+
+FULL = f"{TAG}/full"
+
+
+def test_full_disk_keeps_the_bag_readable(peer: Peer, tmp_path: Path) -> None:
+    """The recorder on a 256 KiB tmpfs: it logs the error, keeps serving its node, and the bag
+    stays readable by an independent reader up to its last complete chunk."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    mount = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(disk)],
+        capture_output=True,
+        text=True,
+    )
+    if mount.returncode != 0:
+        pytest.skip(f"cannot mount a small tmpfs for a full disk: {mount.stderr.strip()}")
+    node = peer.node
+    chatter = node.create_publisher(String, FULL, RELIABLE_QOS)
+    log_path = tmp_path / "recorder.log"
+    try:
+        with open(log_path, "w") as log:
+            proc = subprocess.Popen(
+                [
+                    sys.executable,
+                    "-m",
+                    "handoff_bringup.recorder",
+                    "--ros-args",
+                    "-p",
+                    f"output_dir:={disk}",
+                    "-p",
+                    "bag_name:=full",
+                    "-p",
+                    f"topic_regex:=^{FULL}$",
+                    "-p",
+                    "discovery_period:=0.2",
+                    "-p",
+                    "chunk_size:=16384",
+                    "-p",
+                    "compression:=none",
+                ],
+                env=_node_env(),
+                stdout=log,
+                stderr=subprocess.STDOUT,
+            )
+        peer.spin_until(lambda: chatter.get_subscription_count() >= 1, "recorder on the topic")
+        payload = "x" * 4000
+        sent = 0
+
+        def failed() -> bool:
+            nonlocal sent
+            if sent < 400:
+                chatter.publish(String(data=f"{sent:05d} {payload}"))
+                sent += 1
+            return "Cannot write bag" in log_path.read_text()
+
+        peer.spin_until(failed, "the recorder's write error")
+        assert proc.poll() is None, "the recorder died on a full disk"
+        returncode = _stop(proc)
+        text = log_path.read_text()
+        assert returncode == 1 and "No space left on device" in text, text
+        assert "readable up to its last complete chunk" in text and "Traceback" not in text
+        bag = disk / "full"
+        messages = independent_messages(bag / "full_0.mcap")
+        assert messages, "no message readable"
+        assert {t for t, _ in messages} == {FULL}
+        decoded = [deserialize_message(d, String).data[:5] for _, d in messages]
+        assert decoded == [f"{i:05d}" for i in range(len(decoded))]  # in order, none missing
+        meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        assert 0 < meta["message_count"] <= len(messages)
+        print(
+            f"\nfull disk: {sent} sent, {len(messages)} readable, "
+            f"{meta['message_count']} in metadata.yaml"
+        )
+    finally:
+        node.destroy_publisher(chatter)
+        subprocess.run(["umount", "-l", str(disk)], capture_output=True)

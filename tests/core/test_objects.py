@@ -206,9 +206,9 @@ def test_general_mesh_path_is_exact_on_a_non_convex_mesh():
     np.testing.assert_allclose(cp.points, brute_force_closest(ring, q), atol=1e-9)
     np.testing.assert_array_equal(cp.distances < 0, ring.contains(q))
     np.testing.assert_allclose(np.linalg.norm(cp.normals, axis=1), 1.0, atol=1e-9)
-    # the same queries again come from the filled grid and agree
+    # the same queries in another order (other seeds of the face scan) agree
     again = obj.closest_points(q[::-1])
-    np.testing.assert_allclose(again.points[::-1], cp.points, atol=0)
+    np.testing.assert_allclose(again.points[::-1], cp.points, atol=1e-15)
     # points with many nearest faces: the hole's centre and axis, inside the wall
     ties = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.02], [0.03, 0.0, 0.0]])
     cp = obj.closest_points(ties)
@@ -217,14 +217,11 @@ def test_general_mesh_path_is_exact_on_a_non_convex_mesh():
     assert cp.distances[0] > 0 and cp.distances[2] < 0
 
 
-def test_general_mesh_path_matches_primitives_and_survives_a_cache_reset(objects, monkeypatch):
-    from handoff_core import objects as objects_module
-
-    monkeypatch.setattr(objects_module._MeshField, "_MAX_CELLS", 200)
+def test_general_mesh_path_matches_primitives(objects):
     for name in ("small_box", "small_cylinder"):
         primitive = objects[name]
         general = object_from_mesh(primitive.mesh.vertices, primitive.mesh.faces, name)
-        for seed in (1, 2):  # the second batch overflows the 200-cell cache
+        for seed in (1, 2):
             q = shell_points(primitive.mesh, 300, 0.05, seed=seed)
             a, b = primitive.closest_points(q), general.closest_points(q)
             np.testing.assert_allclose(b.points, a.points, atol=1e-9)
@@ -300,8 +297,8 @@ def test_load_mesh_files_keep_their_frame_and_scale(tmp_path, suffix):
 def test_inverted_winding_is_made_outward():
     box = trimesh.creation.box(extents=(0.1, 0.1, 0.1))
     obj = object_from_mesh(box.vertices, box.faces[:, ::-1], "inverted")
-    cp = obj.closest_points([[0.0, 0.0, 0.0], [0.0, 0.0, 0.1]])
-    np.testing.assert_allclose(cp.distances, [-0.05, 0.05], atol=1e-12)
+    cp = obj.closest_points([[0.0, 0.0, 0.01], [0.0, 0.0, 0.1]])
+    np.testing.assert_allclose(cp.distances, [-0.04, 0.05], atol=1e-12)
     np.testing.assert_allclose(cp.normals, [[0, 0, 1], [0, 0, 1]], atol=1e-12)
 
 

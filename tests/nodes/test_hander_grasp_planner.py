@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import tempfile
 import time
 from collections import Counter
 
@@ -33,7 +34,9 @@ def planner_process(package: str, log_dir, *ros_args: str):
 
 @pytest.fixture(scope="module")
 def planner(tmp_path_factory, ros_node):
-    node = planner_process("hander_grasp_planner", tmp_path_factory.mktemp("hander"))
+    # The tests' mesh files live under the temporary directory: a mesh root of this node.
+    roots = f"mesh_roots:=['{tempfile.gettempdir()}']"
+    node = planner_process("hander_grasp_planner", tmp_path_factory.mktemp("hander"), "-p", roots)
     client = ros_node.create_client(PlanHandoff, "/plan_handoff")
     wait_for_service(ros_node, client, 60.0, node)
     yield node, client
@@ -97,15 +100,16 @@ def latest_ranked_grasps(ros_node, timeout: float = 10.0) -> RankedGrasps:
 
 
 def test_no_grasp_found_counts_rejection_codes(planner, ros_node):
-    # 64 iterations on the cube (seed 0): every closed candidate is rejected, by code
+    # 64 iterations on the cube (seed 0), and the two restarts of 32 that look for the
+    # missing K (issue 14): every closed candidate is rejected, by code
     node, client = planner
     response = call(ros_node, client, scene_request("cube", n=64, k=1, seed=0), timeout=60.0)
     assert not response.success and not response.result.grasps
     rejected = response.result.rejected
     codes = Counter(c.rejection_code for c in rejected)
-    assert codes == {RejectionCode.NO_FORCE_CLOSURE: 6, RejectionCode.NO_IK: 1}
+    assert codes == {RejectionCode.NO_FORCE_CLOSURE: 9, RejectionCode.NO_IK: 1}
     assert all(c.rejection_reason for c in rejected)
-    assert f"all {len(rejected)} candidates rejected (6 NO_FORCE_CLOSURE, 1 NO_IK)" in (
+    assert f"all {len(rejected)} candidates rejected (9 NO_FORCE_CLOSURE, 1 NO_IK)" in (
         response.message
     ), response.message
     published = latest_ranked_grasps(ros_node)

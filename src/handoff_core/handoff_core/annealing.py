@@ -16,6 +16,7 @@ circumference 2, which equals the wrapped difference for small differences.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -23,6 +24,9 @@ import numpy as np
 
 from handoff_core.errors import PlanningError
 from handoff_core.progress import ProgressFn
+
+PROGRESS_PERIOD = 0.2
+"""Longest wall time [s] between two progress calls of `anneal` (a deadline's granularity)."""
 
 CostFn = Callable[[np.ndarray], np.ndarray]
 FeasibleFn = Callable[[np.ndarray], np.ndarray]
@@ -214,6 +218,21 @@ class _PointSet:
         return np.any(d2 < radius * radius, axis=1)
 
 
+def near_states(
+    states: np.ndarray, others: np.ndarray, radius: float, periodic: np.ndarray | None = None
+) -> np.ndarray:
+    """`(B,)` bool: state b lies within `radius` of one of `others (M, D)`.
+
+    Distances as everywhere here: Euclidean in normalized coordinates, periodic
+    variables by their chord (see the module docstring).
+    """
+    states = np.atleast_2d(np.asarray(states, dtype=float))
+    found = _PointSet(states.shape[1], periodic, capacity=max(len(others), 1))
+    for other in np.atleast_2d(np.asarray(others, dtype=float)).reshape(-1, states.shape[1]):
+        found.add(other)
+    return found.near(states, radius)
+
+
 def _embed_dim(D: int, periodic: np.ndarray | None) -> int:
     return D + (0 if periodic is None else int(periodic.sum()))
 
@@ -370,7 +389,8 @@ def anneal(
     - `periodic` `(D,)` bool: variables that wrap around instead of reflecting.
     - `initial` `(M, D)`, M <= n_chains: starting states of the first chains
       (the others start uniformly at random).
-    - `progress(stage, fraction, best_cost)`: called after each tenth of the budget.
+    - `progress(stage, fraction, best_cost)`: called after each tenth of the budget, and
+      at least every `PROGRESS_PERIOD` s (so a callback can stop a run at its deadline).
     - `feasible_fn(states (m, D)) -> bool (m,)`: an expensive feasibility test
       (e.g. collisions) applied lazily, only to proposals that pass the
       acceptance test (and to initial and jumped states): a proposal that
@@ -438,6 +458,7 @@ def anneal(
     best = float(costs.min())
     hist_eval[0], hist_best[0] = n_eval, best
     next_tenth = 1
+    next_report = time.monotonic() + PROGRESS_PERIOD
 
     def random_clear_state() -> np.ndarray:
         cand = rng.uniform(-1.0, 1.0, (16, D))
@@ -509,9 +530,12 @@ def anneal(
                     jump(b)
         if avoid.n > n_avoid:
             archive.refresh()
-        if progress is not None and 10 * n_eval >= next_tenth * n_iterations:
+        if progress is not None and (
+            10 * n_eval >= next_tenth * n_iterations or time.monotonic() >= next_report
+        ):
             while 10 * n_eval >= next_tenth * n_iterations:
                 next_tenth += 1
+            next_report = time.monotonic() + PROGRESS_PERIOD
             progress(stage, n_eval / n_iterations, best)
 
     if progress is not None and next_tenth <= 10:

@@ -5,33 +5,47 @@
 
 Exit status: 0 on success, 1 when planning found no grasp, 2 on bad input
 (unknown object, bad mesh, parameters out of range), with the reason on stderr.
+
+A command imports what it needs when it runs: `handoff --help` and `handoff plan --help`
+load neither the planners nor PyBullet, and the subcommands of other modules
+(`SUBCOMMANDS`) are registered only when they are the command given.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import sys
 import time
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-from handoff_core.algorithm1 import plan_handoff
 from handoff_core.errors import HandoffError
-from handoff_core.hander_planner import HanderPlanner
-from handoff_core.heuristics import HeuristicWeights
-from handoff_core.objects import load_object
-from handoff_core.params import HanderParams, ReceiverParams
-from handoff_core.receiver_planner import ReceiverPlanner
-from handoff_core.results import HandoffPlan, RankedGrasp, rejection_summary
-from handoff_core.scene import DEFAULT_SCENE, load_scene
-from handoff_core.transforms import invert_pose
-from handoff_core.trial_cli import register as register_trial
+
+if TYPE_CHECKING:
+    from handoff_core.params import HanderParams
+    from handoff_core.results import HandoffPlan, RankedGrasp
+
+SUBCOMMANDS = {
+    "trial": (
+        "handoff_core.trial_cli",
+        "plan hander grasps and test one in PyBullet (grasp, lift, shake)",
+    ),
+    "execute": (
+        "handoff_core.execution.cli",
+        "plan and execute a whole handoff in PyBullet (thesis §1, steps 1-5)",
+    ),
+}
+"""Subcommand -> (module whose `register(subparsers)` adds its parser, one-line help)."""
 
 
 def _add_plan_arguments(parser: argparse.ArgumentParser) -> None:
+    from handoff_core.heuristics import HeuristicWeights
+    from handoff_core.params import HanderParams, ReceiverParams
+    from handoff_core.scene import DEFAULT_SCENE
+
     hander, receiver, weights = HanderParams(), ReceiverParams(), HeuristicWeights()
     parser.add_argument(
         "--object", help="known object id or STL/OBJ/PLY mesh path (default: the scene's object)"
@@ -91,12 +105,23 @@ def _options(args: argparse.Namespace, table: dict[str, str]) -> dict:
 
 def hander_params(args: argparse.Namespace) -> HanderParams:
     """HanderParams from parsed CLI arguments (validated by the planner)."""
+    from handoff_core.heuristics import HeuristicWeights
+    from handoff_core.params import HanderParams
+
     weights = HeuristicWeights(**_options(args, {w: w for w in WEIGHT_OPTIONS}))
     return HanderParams(**_options(args, HANDER_OPTIONS), weights=weights)
 
 
 def run_plan(args: argparse.Namespace) -> HandoffPlan:
     """Plan for the requested object resting on the scene's table."""
+    from handoff_core.algorithm1 import plan_handoff
+    from handoff_core.hander_planner import HanderPlanner
+    from handoff_core.objects import load_object
+    from handoff_core.params import ReceiverParams
+    from handoff_core.receiver_planner import ReceiverPlanner
+    from handoff_core.scene import load_scene
+    from handoff_core.transforms import invert_pose
+
     scene = load_scene(args.scene)
     obj = load_object(args.object or scene.object_spec, scale=args.mesh_scale)
     X_WO = scene.object_pose_on_table(obj.vertices)
@@ -122,6 +147,8 @@ def run_plan(args: argparse.Namespace) -> HandoffPlan:
 
 def _table(plan: HandoffPlan, what: str, header: str, row: Callable[[RankedGrasp], str]) -> str:
     """Title, `header`, one `row` per ranked grasp, and the rejected hander candidates by code."""
+    from handoff_core.results import rejection_summary
+
     lines = [
         f"object {plan.object_name}: {len(plan.grasps)} {what} "
         f"({plan.timing.get('total', float('nan')):.2f} s)",
@@ -130,11 +157,15 @@ def _table(plan: HandoffPlan, what: str, header: str, row: Callable[[RankedGrasp
     ]
     if plan.rejected:
         lines.append(f"rejected: {len(plan.rejected)} ({rejection_summary(plan.rejected)})")
+    if plan.shortfall:
+        lines.append(plan.shortfall)
     return "\n".join(lines)
 
 
 def format_table(plan: HandoffPlan) -> str:
     """The ranked grasps as a fixed-width table."""
+    import numpy as np
+
     if plan.pairs_evaluated:
         return format_pairs_table(plan)
 
@@ -182,6 +213,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    from handoff_core.scene import load_scene
+
     start = time.perf_counter()
     scene = load_scene(args.scene)
     print(f"scene {scene.name}: planning hander grasps for {scene.object_spec!r}", file=sys.stderr)
@@ -192,23 +225,41 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0 if plan.grasps and plan.grasps[0].hander.epsilon > 0 else 1
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of `handoff`."""
+def _command(argv: Sequence[str]) -> str | None:
+    """The subcommand named in `argv`: its first word that is not an option."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The argument parser of `handoff`.
+
+    Only the command that `argv` names (default sys.argv[1:]) gets its options (and
+    imports what they need: the planners' parameters, a `SUBCOMMANDS` module); the
+    others are listed with their help line. `argv=()` gives plan and demo their options.
+    """
+    command = _command(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(prog="handoff", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    plan = sub.add_parser("plan", help="plan hander grasps (Algorithm 1)")
-    _add_plan_arguments(plan)
-    plan.set_defaults(func=cmd_plan)
-    demo = sub.add_parser("demo", help="plan for the default scene and print the table")
-    _add_plan_arguments(demo)
-    demo.set_defaults(func=cmd_demo)
-    register_trial(sub)
+    for name, text, func in (
+        ("plan", "plan hander grasps (Algorithm 1)", cmd_plan),
+        ("demo", "plan for the default scene and print the table", cmd_demo),
+    ):
+        if name == command or argv == ():
+            _add_plan_arguments(sub.add_parser(name, help=text))
+            sub.choices[name].set_defaults(func=func)
+        else:
+            sub.add_parser(name, help=text, add_help=False)
+    for name, (module, text) in SUBCOMMANDS.items():
+        if name == command:
+            importlib.import_module(module).register(sub)
+        else:
+            sub.add_parser(name, help=text, add_help=False)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status."""
-    args = build_parser().parse_args(argv)
+    args = build_parser(argv).parse_args(argv)
     try:
         return args.func(args)
     except HandoffError as exc:

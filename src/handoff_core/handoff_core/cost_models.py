@@ -13,6 +13,11 @@ lazily, to accepted proposals only (`annealing.anneal`).
   sample is inside the object or a sample of either gripper lies within `clearance`
   of the other gripper's primitives. No table: the object is held in the air.
 
+Both have two backends computing the same costs: `"compiled"` (default), the numba
+kernels of `kernels` (one pass per batch; a mesh's closest points from its voxel
+field `objects.MeshSdf`), and `"numpy"`, the batched numpy reference (exact mesh
+queries). tests/core/test_kernels.py checks that they agree.
+
 Frames: O object, G palm. Lengths in metres, angles in radians, costs dimensionless.
 """
 
@@ -20,11 +25,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from handoff_core.grasp_state import GraspStateSpace
+from handoff_core import kernels
+from handoff_core.errors import PlanningError
+from handoff_core.grasp_state import N_POSE, GraspStateSpace
 from handoff_core.gripper import GripperModel
 from handoff_core.heuristics import HeuristicWeights, hander_cost, receiver_cost
 from handoff_core.objects import ClosestPoints, GraspObject
 from handoff_core.obstacles import HanderObstacle
+from handoff_core.params import BACKENDS
 from handoff_core.transforms import rotate_vectors, transform_points
 
 
@@ -33,7 +41,8 @@ class HanderCostModel:
 
     `vertex_k` nearest vertices enter c_v (eq 3.4), at most the object's vertex count;
     `table_O` is the table top (n_O, h) in O (points with n_O . p < h are inside it)
-    or None; `collision_margin` [m] how deep a sample may sink into the object.
+    or None; `collision_margin` [m] how deep a sample may sink into the object;
+    `backend` one of `BACKENDS`.
     """
 
     def __init__(
@@ -45,7 +54,11 @@ class HanderCostModel:
         vertex_k: int,
         table_O: tuple[np.ndarray, float] | None = None,
         collision_margin: float = 0.0,
+        backend: str = "compiled",
     ) -> None:
+        if backend not in BACKENDS:
+            raise PlanningError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+        self.backend = backend
         self.obj, self.gripper, self.space = obj, gripper, space
         self.weights, self.table_O = weights, table_O
         self.vertex_k = min(vertex_k, len(obj.vertices))
@@ -56,6 +69,42 @@ class HanderCostModel:
         # The last batch mapped by `_new_grasps`: `feasible` is called on rows of the batch
         # the cost was just evaluated on, so their grasps are looked up, not recomputed.
         self._last: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        if backend == "compiled":
+            self._setup_kernels()
+
+    def _setup_kernels(self) -> None:
+        """The constant arrays of the compiled kernels, contiguous and of fixed dtypes."""
+        g, k, sp = self.gripper, self.gripper._k, self.space
+        f8 = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
+        i8 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
+        self._pose_args = (
+            f8(sp.half_extents), sp.characteristic_length, sp.delta_min, sp.delta_max,
+            sp.lateral_scale, f8(g.q_open), f8(g.eigengrasps).reshape(-1, len(g.q_open)),
+            f8(g.joint_lower), f8(g.joint_upper), i8(k.contact_cols),
+            *(f8(a) if a.dtype.kind == "f" else i8(a) for a in kernels.sparse_columns(k.W_contact)),
+        )  # fmt: skip
+        self._surface_args = (
+            i8(k.mono_cols),
+            *(f8(a) if a.dtype.kind == "f" else i8(a) for a in kernels.sparse_columns(k.W_surface)),
+        )
+        ks = self.obj.kernel_shape
+        self._shape_args = (int(ks.kind), f8(ks.prm), f8(ks.table))
+        w = self.weights
+        self._weights = f8([w.k_d, w.k_a, w.k_c, w.k_o])
+        self._pairs = i8(self.gripper.opposition_pairs).reshape(-1, 2)
+        self._vertices = f8(self.obj.vertices)
+        grid = self.obj.vertex_grid(self.vertex_k) if self.weights.k_c > 0 else None
+        if grid is None:
+            none = np.zeros(0, dtype=np.int64)
+            self._vertex_grid = (np.zeros(7), none, none)
+        else:
+            self._vertex_grid = (f8(grid.prm), i8(grid.indptr), i8(grid.rows))
+        if self.table_O is None:
+            self._table_args = (False, np.zeros(3), 0.0)
+        else:
+            self._table_args = (True, f8(self.table_O[0]), float(self.table_O[1]))
+        half = self._half + max(-self.margin, 0.0)
+        self._inside_args = (self._radius, f8(self._center), f8(half), float(self.margin))
 
     def grasps(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """States `(B, D)` -> (X_OG `(B, 4, 4)`, amplitudes `(B, ne)`, q `(B, nj)`).
@@ -76,11 +125,22 @@ class HanderCostModel:
         return self._new_grasps(s)
 
     def _new_grasps(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if self.backend == "compiled":
+            X_OG, a, q, _ = self._compiled_grasps(s)
+            return X_OG, a, q
         X_OG, a = self.space.to_grasps(s)
         q = self.gripper.joint_positions(a)
         if s.ndim == 2:
             self._last = (s.copy(), X_OG, a, q)
         return X_OG, a, q
+
+    def _compiled_grasps(self, s: np.ndarray):
+        """X_OG, a, q and the contacts (p_OC, n_OC) of states `s (B, D)` by `kernels`."""
+        s = np.ascontiguousarray(self.space._check(s), dtype=np.float64)
+        X_OG, q, p_OC, n_OC = kernels.grasp_contacts(s, *self._pose_args)
+        a = 0.5 * (s[:, N_POSE:] + 1.0)
+        self._last = (s.copy(), X_OG, a, q)
+        return X_OG, a, q, (p_OC, n_OC)
 
     def contacts_in_object(self, X_OG: np.ndarray, q: np.ndarray):
         """Virtual contacts `p_OC`, `n_OC` `(B, nc, 3)` in O."""
@@ -110,6 +170,12 @@ class HanderCostModel:
 
     def collides(self, X_OG: np.ndarray, q: np.ndarray) -> np.ndarray:
         """`(B,)` bool: a surface sample is inside the object or below the table top."""
+        if self.backend == "compiled":
+            X_OG, q = np.ascontiguousarray(X_OG), np.ascontiguousarray(q)
+            return kernels.collisions(
+                X_OG, q, *self._surface_args, *self._table_args, *self._shape_args,
+                *self._inside_args,
+            )  # fmt: skip
         p_O = transform_points(X_OG, self.gripper.surface_points(q))  # (B, ns, 3)
         bad = np.zeros(p_O.shape[0], dtype=bool)
         if self.table_O is not None:
@@ -118,9 +184,21 @@ class HanderCostModel:
         self.mark_inside_object(p_O, bad)
         return bad
 
-    def own_cost(self, X_OG: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Eq 3.1 C_h `(B,)` of grasps X_OG `(B, 4, 4)`, q `(B, nj)`, and their contacts p_OC."""
-        p_OC, n_OC = self.contacts_in_object(X_OG, q)
+    def own_cost(
+        self, X_OG: np.ndarray, q: np.ndarray, contacts: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Eq 3.1 C_h `(B,)` of grasps X_OG `(B, 4, 4)`, q `(B, nj)`, and their contacts p_OC.
+
+        `contacts` (p_OC, n_OC) `(B, nc, 3)`: the grasps' contacts if already known.
+        """
+        p_OC, n_OC = self.contacts_in_object(X_OG, q) if contacts is None else contacts
+        if self.backend == "compiled":
+            p_OC, n_OC = np.ascontiguousarray(p_OC), np.ascontiguousarray(n_OC)
+            c_h, _ = kernels.hander_costs(
+                p_OC, n_OC, *self._shape_args, self._vertices, self.vertex_k, self._pairs,
+                self._weights, *self._vertex_grid,
+            )  # fmt: skip
+            return c_h, p_OC
         closest: ClosestPoints = self.obj.closest_points(p_OC)
         d_sorted = (
             self.obj.nearest_vertex_distances(p_OC, self.vertex_k) if self.weights.k_c > 0 else None
@@ -135,9 +213,11 @@ class HanderCostModel:
         )
         return c_h, p_OC
 
-    def heuristic_cost(self, X_OG: np.ndarray, q: np.ndarray) -> np.ndarray:
+    def heuristic_cost(
+        self, X_OG: np.ndarray, q: np.ndarray, contacts: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> np.ndarray:
         """Eq 3.1 C_h `(B,)` of pre-grasps X_OG `(B, 4, 4)`, q `(B, nj)`, collisions ignored."""
-        return self.own_cost(X_OG, q)[0]
+        return self.own_cost(X_OG, q, contacts)[0]
 
     def feasible(self, s: np.ndarray) -> np.ndarray:
         """`(B,)` bool: the gripper at states `s (B, D)` is collision-free."""
@@ -146,7 +226,11 @@ class HanderCostModel:
 
     def __call__(self, s: np.ndarray) -> np.ndarray:
         """The heuristic cost of states `s (B, D)`; collisions are left to `feasible`."""
-        X_OG, _, q = self._new_grasps(np.asarray(s, dtype=float))
+        s = np.asarray(s, dtype=float)
+        if self.backend == "compiled":
+            X_OG, _, q, contacts = self._compiled_grasps(s)
+            return self.heuristic_cost(X_OG, q, contacts)
+        X_OG, _, q = self._new_grasps(s)
         return self.heuristic_cost(X_OG, q)
 
     def cost_or_inf(self, s: np.ndarray) -> np.ndarray:
@@ -175,8 +259,9 @@ class ReceiverCostModel(HanderCostModel):
         vertex_k: int,
         target_angle: float,
         clearance: float,
+        backend: str = "compiled",
     ) -> None:
-        super().__init__(obj, gripper, space, weights, vertex_k)
+        super().__init__(obj, gripper, space, weights, vertex_k, backend=backend)
         self.hander, self.target_angle = hander, float(target_angle)
         self.clearance = float(clearance)
         self.n_feasible = 0  # feasible states evaluated so far
@@ -187,10 +272,16 @@ class ReceiverCostModel(HanderCostModel):
         The tests run cheapest first, each only on the configurations that
         passed the previous ones.
         """
-        p_O = transform_points(X_OG, self.gripper.surface_points(q))  # (B, ns, 3)
-        B, ns = p_O.shape[:2]
-        bad = np.zeros(B, dtype=bool)
-        self.mark_inside_object(p_O, bad)
+        if self.backend == "compiled":
+            X_OG, q = np.ascontiguousarray(X_OG), np.ascontiguousarray(q)
+            p_O = kernels.surface_points(X_OG, q, *self._surface_args)
+            bad = np.zeros(p_O.shape[0], dtype=bool)
+            kernels.mark_inside(p_O, bad, *self._shape_args, *self._inside_args)
+        else:
+            p_O = transform_points(X_OG, self.gripper.surface_points(q))  # (B, ns, 3)
+            bad = np.zeros(p_O.shape[0], dtype=bool)
+            self.mark_inside_object(p_O, bad)
+        ns = p_O.shape[1]
         # receiver samples near the hander gripper
         ok = np.flatnonzero(~bad)
         if ok.size:
@@ -203,10 +294,19 @@ class ReceiverCostModel(HanderCostModel):
             bad[ok] = self.gripper.primitives.any_near(X_OS, self.hander.samples_O, self.clearance)
         return bad
 
-    def heuristic_cost(self, X_OG: np.ndarray, q: np.ndarray) -> np.ndarray:
+    def heuristic_cost(
+        self, X_OG: np.ndarray, q: np.ndarray, contacts: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> np.ndarray:
         """Eq 3.6 C_r `(B,)` of pre-grasps X_OG `(B, 4, 4)`, q `(B, nj)`, collisions ignored."""
-        c_h, p_OC = self.own_cost(X_OG, q)
+        c_h, p_OC = self.own_cost(X_OG, q, contacts)
         hander = self.hander
+        if self.backend == "compiled":
+            w = self.weights
+            return kernels.receiver_costs(
+                c_h, np.ascontiguousarray(hander.p_OC, dtype=np.float64),
+                np.ascontiguousarray(p_OC), np.ascontiguousarray(hander.g_O, dtype=np.float64),
+                np.ascontiguousarray(X_OG), self.target_angle, float(w.k_dg), float(w.k_ag),
+            )  # fmt: skip
         g_O = X_OG[:, :3, 2]
         return receiver_cost(
             c_h, hander.p_OC, p_OC, hander.g_O, g_O, self.target_angle, self.weights

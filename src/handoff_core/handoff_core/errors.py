@@ -28,3 +28,21 @@ class PlanningError(HandoffError):
 class TrajectoryError(PlanningError):
     """A joint trajectory that is malformed (times, shapes, joints) or cannot be executed
     (beyond the joint limits, a jump from the current state)."""
+
+
+class DeadlineExceededError(PlanningError):
+    """A request's deadline passed before its plan was done (`handoff_core.deadline`).
+
+    `stage` names the step it was in ("annealing", "receiver annealing", "receivers", ...),
+    `fraction` in [0, 1] how much of that step was done and `best` the best figure found
+    so far (the lowest cost while annealing, the latest Q_r for receivers; NaN if none);
+    the message says the same for people.
+    """
+
+    def __init__(
+        self, message: str, stage: str = "", fraction: float = 0.0, best: float = float("nan")
+    ) -> None:
+        super().__init__(message)
+        self.stage = stage
+        self.fraction = fraction
+        self.best = best

@@ -12,6 +12,10 @@
    The first K that pass are accepted; every other closed candidate is kept,
    rejected, with its `RejectionCode` and a text (MoveIt Task Constructor style
    introspection).
+3. `search_until_k` (K honoured): when fewer than K pass, up to `MAX_RESTARTS` more
+   annealing runs (other seeds, half the budget each) supply new pre-grasps, those
+   within the distinct radius of one already tried skipped, until K pass; a plan
+   still short says why (`shortfall`: "found 2 of 6: 38 NO_FORCE_CLOSURE ...").
 
 Frames: O object, G palm, B the arm's base. Lengths in metres.
 """
@@ -19,11 +23,11 @@ Frames: O object, G palm, B the arm's base. Lengths in metres.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from handoff_core.annealing import AnnealResult, CheckFn, Schedule, anneal
+from handoff_core.annealing import AnnealResult, CheckFn, Schedule, anneal, near_states
 from handoff_core.closing import FingerCloser
 from handoff_core.cost_models import HanderCostModel
 from handoff_core.grasp_state import GraspStateSpace
@@ -32,7 +36,14 @@ from handoff_core.objects import GraspObject
 from handoff_core.params import SearchParams
 from handoff_core.progress import ProgressFn
 from handoff_core.quality import normalized_quality
-from handoff_core.results import GraspResult, RejectionCode
+from handoff_core.results import GraspResult, RejectionCode, rejection_summary
+
+MAX_RESTARTS = 2
+"""Extra annealing runs `search_until_k` may add when fewer than K candidates pass."""
+RESTART_SEED_STRIDE = 1_000_003
+"""Restart r anneals with seed + r * RESTART_SEED_STRIDE."""
+DISTINCT_RADIUS = 0.1
+"""Normalized-state distance within which two pre-grasps are the same (`anneal`'s default)."""
 
 
 @dataclass(frozen=True)
@@ -94,6 +105,83 @@ def search_pre_grasps(
         stage=stage,
         feasible_fn=cost.feasible,
     )
+
+
+@dataclass
+class SearchOutcome:
+    """What `search_until_k` found: the closed grasps of every run, the annealing runs
+    (the first with the requested seed and budget) and, when fewer than K passed, why."""
+
+    scored: ScoredGrasps
+    runs: list[AnnealResult]
+    shortfall: str = ""
+
+    @property
+    def n_evaluations(self) -> int:
+        return sum(r.n_evaluations for r in self.runs)
+
+    @property
+    def n_checks(self) -> int:
+        return sum(r.n_checks for r in self.runs)
+
+    @property
+    def n_avoid(self) -> int:
+        return sum(r.avoid_list.shape[0] for r in self.runs)
+
+
+def shortfall(k: int, scored: ScoredGrasps, n_runs: int) -> str:
+    """Why fewer than `k` grasps passed ("" if `k` did), for the response and the JSON."""
+    found = len(scored.accepted)
+    if found >= k:
+        return ""
+    why = rejection_summary(scored.rejected) or "no other candidate"
+    runs = "annealing run" if n_runs == 1 else "annealing runs"
+    return (
+        f"found {found} of {k}: {why} among the {scored.n_closed} candidates closed "
+        f"from {n_runs} {runs}"
+    )
+
+
+def search_until_k(
+    params: SearchParams,
+    search: Callable[[SearchParams], AnnealResult],
+    close: Callable[[AnnealResult, int], ScoredGrasps],
+    periodic: np.ndarray | None,
+) -> SearchOutcome:
+    """Anneal (`search(params)`) and close (`close(result, k_left)`) until K grasps pass.
+
+    The first run is exactly the requested one; while fewer than K have passed, up to
+    `MAX_RESTARTS` restarts with seed + r `RESTART_SEED_STRIDE` and half the budget
+    each add their pre-grasps, skipping any within `DISTINCT_RADIUS` of a pre-grasp
+    already closed, so the K returned are distinct. Stops early when a run finds none.
+    """
+    k = params.k
+    result = search(params)
+    runs = [result]
+    scored = close(result, k)
+    tried = result.states[: scored.n_closed]
+    for r in range(1, MAX_RESTARTS + 1):
+        if len(scored.accepted) >= k or result.states.shape[0] == 0:
+            break
+        budget = max(params.n_iterations // 2, params.n_chains, params.k)
+        seed = (params.seed + r * RESTART_SEED_STRIDE) % (2**62)
+        result = search(replace(params, seed=seed, n_iterations=budget))
+        runs.append(result)
+        fresh = ~near_states(result.states, tried, DISTINCT_RADIUS, periodic)
+        result = _subset(result, fresh)
+        more = close(result, k - len(scored.accepted))
+        tried = np.concatenate([tried, result.states[: more.n_closed]])
+        scored = ScoredGrasps(
+            scored.accepted + more.accepted,
+            scored.rejected + more.rejected,
+            scored.n_closed + more.n_closed,
+        )
+    return SearchOutcome(scored, runs, shortfall(k, scored, len(runs)))
+
+
+def _subset(result: AnnealResult, keep: np.ndarray) -> AnnealResult:
+    """`result` with only the kept states (and their costs)."""
+    return replace(result, states=result.states[keep], costs=result.costs[keep])
 
 
 def score_grasp(grasp: GraspResult, gws: GwsParams, torque_scale: float) -> None:

@@ -19,7 +19,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
 
 
 @dataclass(frozen=True)
@@ -132,6 +131,8 @@ def _tangent_basis(p: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray
 
 def _hull_quality(w: np.ndarray) -> GwsQuality:
     """epsilon and volume of conv(w) for wrenches `w (k, 6)`; zeros if it is not 6D."""
+    from scipy.spatial import ConvexHull, QhullError  # here: importing scipy takes 0.3 s
+
     if len(w) < 7:
         return GwsQuality(0.0, 0.0)
     spread = np.linalg.svd(w - w.mean(axis=0), compute_uv=False)

@@ -13,7 +13,9 @@
    (`grasp_search.close_and_score`). A candidate that penetrates the object
    (PENETRATES_OBJECT), has no IK solution (NO_IK) or no force closure
    (NO_FORCE_CLOSURE) is rejected with that code and the next pre-grasp by cost
-   takes its place.
+   takes its place. When fewer than K_h pass, restarts of the annealing supply more
+   distinct pre-grasps (`grasp_search.search_until_k`); a plan still short of K_h says
+   why in `HandoffPlan.shortfall`.
 """
 
 from __future__ import annotations
@@ -22,11 +24,18 @@ import time
 
 import numpy as np
 
+from handoff_core.annealing import AnnealResult
 from handoff_core.arm import ArmModel, load_arm
 from handoff_core.closing import ClosingParams, FingerCloser
 from handoff_core.cost_models import HanderCostModel
 from handoff_core.errors import PlanningError
-from handoff_core.grasp_search import Rejection, close_and_score, search_pre_grasps
+from handoff_core.grasp_search import (
+    Rejection,
+    ScoredGrasps,
+    close_and_score,
+    search_pre_grasps,
+    search_until_k,
+)
 from handoff_core.grasp_state import GraspStateSpace
 from handoff_core.gripper import GripperModel, load_gripper
 from handoff_core.objects import GraspObject
@@ -82,7 +91,10 @@ class HanderPlanner:
             )
         table_O = self.table_in_object(X_BO)
         space = GraspStateSpace.for_grasp(obj, self.gripper)
-        cost = HanderCostModel(obj, self.gripper, space, params.weights, params.vertex_k, table_O)
+        cost = HanderCostModel(
+            obj, self.gripper, space, params.weights, params.vertex_k, table_O,
+            backend=params.backend,
+        )  # fmt: skip
         ik_cache: dict[bytes, np.ndarray | None] = {}
         rng = np.random.default_rng(params.seed)
 
@@ -94,50 +106,74 @@ class HanderPlanner:
                 ik_cache[key] = result.q if result.success else None
             return ik_cache[key]
 
-        result = search_pre_grasps(
-            cost,
-            params,
-            progress,
-            "annealing",
-            check_fn=None if self.arm is None else (lambda s: ik_solution(s) is not None),
-            check_interval=params.ik_check_interval,
-            avoid_radius=params.avoid_radius,
-        )
-        timing["annealing"] = time.perf_counter() - t_start
-        if result.states.shape[0] == 0:
-            raise PlanningError(
-                f"no IK-feasible, collision-free grasp of {obj.name} found in "
-                f"{params.n_iterations} iterations (object out of reach or blocked?)"
-            )
+        timing["annealing"] = timing["closing_and_gws"] = 0.0
 
-        def arm_joints(i: int, X_OG: np.ndarray, moved: float) -> np.ndarray | None:
-            """IK of candidate i: the annealer's solution, re-solved from it after a retreat."""
-            if moved == 0.0:
-                return ik_solution(result.states[i])
-            if not np.isfinite(moved):
-                return None
-            ik = self.arm.ik(
-                X_BO @ X_OG,
-                ik_solution(result.states[i]),
-                restarts=params.ik_restarts,
-                rng=np.random.default_rng(params.seed + i),
+        def search(run_params: HanderParams) -> AnnealResult:
+            t = time.perf_counter()
+            result = search_pre_grasps(
+                cost,
+                run_params,
+                progress,
+                "annealing" if run_params.seed == params.seed else "annealing restart",
+                check_fn=None if self.arm is None else (lambda s: ik_solution(s) is not None),
+                check_interval=params.ik_check_interval,
+                avoid_radius=params.avoid_radius,
             )
-            return ik.q if ik.success else None
+            timing["annealing"] += time.perf_counter() - t
+            return result
 
-        t_close = time.perf_counter()
-        scored = close_and_score(
-            self.closer,
-            obj,
-            result,
-            space,
-            params.k,
-            params.gws,
-            table_O=table_O,
-            arm=None if self.arm is None else arm_joints,
-            arm_joint_names=[] if self.arm is None else list(self.arm.joint_names),
-            checks=[self._penetration_check, _ik_check],
-        )
-        timing["closing_and_gws"] = time.perf_counter() - t_close
+        n_closed = 0  # candidates closed by earlier runs: seeds of the retreat IK
+
+        def close(result: AnnealResult, k: int) -> ScoredGrasps:
+            nonlocal n_closed
+            offset = n_closed
+
+            def arm_joints(i: int, X_OG: np.ndarray, moved: float) -> np.ndarray | None:
+                """IK of candidate i: the annealer's solution, re-solved from it after a retreat."""
+                if moved == 0.0:
+                    return ik_solution(result.states[i])
+                if not np.isfinite(moved):
+                    return None
+                ik = self.arm.ik(
+                    X_BO @ X_OG,
+                    ik_solution(result.states[i]),
+                    restarts=params.ik_restarts,
+                    rng=np.random.default_rng(params.seed + offset + i),
+                )
+                return ik.q if ik.success else None
+
+            t = time.perf_counter()
+            scored = close_and_score(
+                self.closer,
+                obj,
+                result,
+                space,
+                k,
+                params.gws,
+                table_O=table_O,
+                arm=None if self.arm is None else arm_joints,
+                arm_joint_names=[] if self.arm is None else list(self.arm.joint_names),
+                checks=[self._penetration_check, _ik_check],
+            )
+            n_closed += scored.n_closed
+            timing["closing_and_gws"] += time.perf_counter() - t
+            return scored
+
+        first: list[AnnealResult] = []
+
+        def search_checked(run_params: HanderParams) -> AnnealResult:
+            result = search(run_params)
+            if not first:
+                first.append(result)
+                if result.states.shape[0] == 0:
+                    raise PlanningError(
+                        f"no IK-feasible, collision-free grasp of {obj.name} found in "
+                        f"{params.n_iterations} iterations (object out of reach or blocked?)"
+                    )
+            return result
+
+        outcome = search_until_k(params, search_checked, close, space.periodic)
+        scored = outcome.scored
         accepted = sorted(scored.accepted, key=lambda g: g.quality, reverse=True)
         timing["total"] = time.perf_counter() - t_start
         return HandoffPlan(
@@ -154,11 +190,13 @@ class HanderPlanner:
             },
             rejected=scored.rejected,
             stats={
-                "iterations": int(result.n_evaluations),
-                "ik_checks": int(result.n_checks),
-                "avoid_list": int(result.avoid_list.shape[0]),
-                "best_cost": float(result.costs[0]),
+                "iterations": int(outcome.n_evaluations),
+                "ik_checks": int(outcome.n_checks),
+                "avoid_list": int(outcome.n_avoid),
+                "best_cost": float(first[0].costs[0]),
+                "annealing_runs": len(outcome.runs),
             },
+            shortfall=outcome.shortfall,
         )
 
     def _penetration_check(self, _i: int, _grasp: GraspResult, depth: float) -> Rejection | None:

@@ -9,10 +9,12 @@ queries are vectorised:
   (box; cylinder as the regular n-gon prism that its mesh is); the sphere is answered
   for the true sphere (its 642-vertex icosphere mesh lies within 0.17 mm of it; a
   coarse mesh keeps the vertex heuristic c_v, collision geometry and markers cheap);
-- any other closed triangle mesh uses a lazily filled hash grid whose cells store the
-  faces that can be nearest to any point of the cell (`_MeshField`), then exact
-  point-triangle projection; signs come from angle-weighted pseudo-normals
-  (Bærentzen and Aanæs 2005), exact whenever the nearest face is among the candidates.
+- any other closed triangle mesh is answered exactly by a compiled scan of its faces
+  that skips every face whose bounding ball is farther than the best so far
+  (`_MeshField`, `kernels.mesh_distances`); signs come from angle-weighted
+  pseudo-normals (Bærentzen and Aanæs 2005). The annealer asks a mesh's voxel field
+  instead (`MeshSdf`, `GraspObject.fast_closest_points`), within a voxel of the exact
+  answer at the cost of a primitive's query.
 
 All lengths are metres, all points are expressed in the object frame O.
 """
@@ -28,6 +30,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
+from handoff_core import kernels
 from handoff_core.errors import ObjectError
 
 KNOWN_OBJECT_IDS = (
@@ -43,6 +46,16 @@ FACET_TOL = 1e-4
 """Largest distance between a cylinder's round side and its mesh [m]."""
 BRUTE_FORCE_VERTICES = 16
 """Meshes with at most this many vertices skip the k-d tree in `nearest_vertex_distances`."""
+VERTEX_GRID_CELLS = 32
+"""Cells of `VertexGrid` along the longest side of its box."""
+VERTEX_GRID_PAD = 0.05
+"""How far [m] `VertexGrid` reaches beyond the bounding box on every side."""
+SDF_CELLS = 48
+"""Voxels of `MeshSdf` along the longest side of a mesh's bounding box."""
+SDF_CELL_RANGE = (5e-4, 5e-3)
+"""Smallest and largest voxel edge of `MeshSdf` [m]."""
+SDF_PAD_CELLS = 4
+"""Voxels of `MeshSdf` beyond the bounding box on every side."""
 
 # Table 5.1 in metres: boxes as extents along (x, y, z) = (length, width, height).
 _BOXES = {
@@ -73,6 +86,19 @@ class ClosestPoints:
     distances: np.ndarray
 
 
+@dataclass(frozen=True)
+class KernelShape:
+    """The arrays of an object's compiled closest-point query (`kernels.closest`).
+
+    kind: `kernels.SHAPE_*`; prm `(m,)` its parameters; table `(r, c)` its table (the
+    prism's edge normals, the voxel field's nodes; empty otherwise).
+    """
+
+    kind: int
+    prm: np.ndarray
+    table: np.ndarray
+
+
 class GraspObject:
     """A closed, outward-oriented triangle mesh in its frame O with fast proximity queries.
 
@@ -92,6 +118,39 @@ class GraspObject:
         self.characteristic_length = float(np.linalg.norm(self.vertices, axis=1).max())
         self._shape = _shape if _shape is not None else _MeshField(mesh)
         self._vertex_tree = cKDTree(self.vertices)
+        self._kernel_shape: KernelShape | None = None
+        self._vertex_grids: dict[int, VertexGrid] = {}
+
+    def vertex_grid(self, k: int) -> VertexGrid | None:
+        """The `VertexGrid` for c_v with k nearest vertices (None for meshes of at most
+        `BRUTE_FORCE_VERTICES` vertices, which the kernel scans whole); built on first use."""
+        if len(self.vertices) <= BRUTE_FORCE_VERTICES:
+            return None
+        if k not in self._vertex_grids:
+            lo, hi = self.mesh.bounds
+            self._vertex_grids[k] = VertexGrid(self.vertices, lo, hi, k)
+        return self._vertex_grids[k]
+
+    @property
+    def kernel_shape(self) -> KernelShape:
+        """The compiled query's arrays: exact for the primitives, a `MeshSdf` for meshes.
+
+        Built on first use (a mesh's voxel field takes a fraction of a second).
+        """
+        if self._kernel_shape is None:
+            self._kernel_shape = self._shape.kernel_shape()
+        return self._kernel_shape
+
+    def fast_closest_points(self, p_OQ: np.ndarray) -> ClosestPoints:
+        """`closest_points` by the compiled query of `kernel_shape`: the same for the
+        primitives; for a mesh, its voxel field's (within about a voxel of the exact
+        answer). For the annealer; closing and the GWS use the exact `closest_points`.
+        """
+        q = _as_points(p_OQ, "p_OQ")
+        batch = q.shape[:-1]
+        ks = self.kernel_shape
+        p, n, d = kernels.closest_points(ks.kind, ks.prm, ks.table, q.reshape(-1, 3).copy())
+        return ClosestPoints(p.reshape(*batch, 3), n.reshape(*batch, 3), d.reshape(batch))
 
     def __repr__(self) -> str:
         n_v, n_f = len(self.vertices), len(self.mesh.faces)
@@ -257,6 +316,10 @@ class _Shape:
     def query(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         raise NotImplementedError
 
+    def kernel_shape(self) -> KernelShape:
+        """The arrays of the compiled query (`kernels.closest`) of this shape."""
+        raise NotImplementedError
+
 
 _EYE3 = np.eye(3, dtype=bool)
 
@@ -279,6 +342,9 @@ class _Box(_Shape):
     def __init__(self, half: np.ndarray):
         self.half = np.asarray(half, dtype=float)
         self._lo = -self.half
+
+    def kernel_shape(self) -> KernelShape:
+        return KernelShape(kernels.SHAPE_BOX, self.half.copy(), np.zeros((0, 2)))
 
     def query(self, q):
         excess = np.abs(q)
@@ -311,6 +377,10 @@ class _Prism(_Shape):
         self.half_height = half_height
         phi = (np.arange(n) + 0.5) * (2 * math.pi / n)
         self.edge_n = np.stack([np.cos(phi), np.sin(phi)], axis=1)  # (n, 2) edge normals
+
+    def kernel_shape(self) -> KernelShape:
+        prm = np.array([self.n, self.apothem, self.half_edge, self.half_height], dtype=float)
+        return KernelShape(kernels.SHAPE_PRISM, prm, np.ascontiguousarray(self.edge_n))
 
     def query(self, q):
         x, y, z = q[:, 0], q[:, 1], q[:, 2]
@@ -358,89 +428,113 @@ class _Sphere(_Shape):
         self.radius = radius
         self.mesh = mesh
 
+    def kernel_shape(self) -> KernelShape:
+        return KernelShape(kernels.SHAPE_SPHERE, np.array([self.radius]), np.zeros((0, 2)))
+
     def query(self, q):
         r = _norm(q)
         n = np.where((r > 0)[:, None], q / np.where(r > 0, r, 1.0)[:, None], [0.0, 0.0, 1.0])
         return self.radius * n, n, r - self.radius
 
 
-def _closest_on_triangles(
-    q: np.ndarray, a: np.ndarray, ab: np.ndarray, ac: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Closest points on triangles (a, a + ab, a + ac) to q, all `(..., 3)` broadcast.
+class VertexGrid:
+    """For the compiled c_v (eq 3.4): per grid cell, the vertices that can be among the k
+    nearest of a point in it (`kernels.vertex_candidates`), so a contact scans tens of
+    vertices instead of all of them; exact. The grid covers the bounding box grown by
+    `VERTEX_GRID_PAD`; outside it the kernel scans every vertex.
 
-    Voronoi-region method (Ericson, Real-Time Collision Detection §5.1.5). Also returns
-    the region code: 0 face, 1/2/3 vertex a/b/c, 4 edge ab, 5 edge ac, 6 edge bc.
+    prm `(7,)` = origin [m], cell [m], cells along x, y, z; indptr, rows: the candidates.
     """
-    ap = q - a
-    d1 = np.einsum("...i,...i->...", ab, ap)
-    d2 = np.einsum("...i,...i->...", ac, ap)
-    d3 = d1 - np.einsum("...i,...i->...", ab, ab)  # ab . (q - b)
-    d4 = d2 - np.einsum("...i,...i->...", ac, ab)  # ac . (q - b)
-    d5 = d1 - np.einsum("...i,...i->...", ab, ac)  # ab . (q - c)
-    d6 = d2 - np.einsum("...i,...i->...", ac, ac)  # ac . (q - c)
-    va = d3 * d6 - d5 * d4
-    vb = d5 * d2 - d1 * d6
-    vc = d1 * d4 - d3 * d2
 
-    with np.errstate(divide="ignore", invalid="ignore"):
-        denom = va + vb + vc
-        s = vb / denom
-        t = vc / denom
-        t_ab = d1 / (d1 - d3)
-        t_ac = d2 / (d2 - d6)
-        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-    region = np.zeros(s.shape, dtype=np.int64)
-    # outside the face: edge and vertex regions; the vertex tests, applied last, win ties
-    for code, inside, s_r, t_r in (
-        (6, (va <= 0) & (d4 >= d3) & (d5 >= d6), 1.0 - t_bc, t_bc),
-        (5, (vb <= 0) & (d2 >= 0) & (d6 <= 0), 0.0, t_ac),
-        (4, (vc <= 0) & (d1 >= 0) & (d3 <= 0), t_ab, 0.0),
-        (3, (d6 >= 0) & (d5 <= d6), 0.0, 1.0),
-        (2, (d3 >= 0) & (d4 <= d3), 1.0, 0.0),
-        (1, (d1 <= 0) & (d2 <= 0), 0.0, 0.0),
+    def __init__(self, vertices: np.ndarray, lo: np.ndarray, hi: np.ndarray, k: int):
+        lo = np.asarray(lo, dtype=float) - VERTEX_GRID_PAD
+        hi = np.asarray(hi, dtype=float) + VERTEX_GRID_PAD
+        cell = float(np.max(hi - lo) / VERTEX_GRID_CELLS)
+        shape = np.maximum(np.ceil((hi - lo) / cell).astype(int), 1)
+        axes = [lo[i] + cell * (np.arange(shape[i]) + 0.5) for i in range(3)]
+        centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        slack = cell * math.sqrt(3)  # twice the half diagonal
+        v = np.ascontiguousarray(vertices, dtype=float)
+        self.k = int(k)
+        self.prm = np.array([*lo, cell, *shape], dtype=float)
+        self.indptr, self.rows = kernels.vertex_candidates(centres, v, self.k, slack)
+
+
+class MeshSdf:
+    """A narrow-band voxel signed distance field of a closed mesh, with its gradients.
+
+    Nodes of a regular grid with edge `cell` [m] cover the mesh's bounding box grown by
+    `SDF_PAD_CELLS` voxels; each holds the exact signed distance and outward normal
+    (the distance gradient) of the mesh (`kernels.mesh_distances`, the exact query of
+    `_MeshField`). `kernels.closest` interpolates both
+    trilinearly, so a query costs the same on any mesh as on a primitive; the distance
+    is 1-Lipschitz, so the interpolated one is within a voxel diagonal of the exact one
+    (and exact where the field is linear, over flat faces). Far outside the grid the
+    query is clamped to it and the distance to it added.
+    """
+
+    def __init__(
+        self, exact: _MeshField, lo: np.ndarray, hi: np.ndarray, cell: float | None = None
     ):
-        s = np.where(inside, s_r, s)
-        t = np.where(inside, t_r, t)
-        region[inside] = code
-    return a + s[..., None] * ab + t[..., None] * ac, region
+        lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+        if cell is None:
+            cell = float(np.clip(np.max(hi - lo) / SDF_CELLS, *SDF_CELL_RANGE))
+        self.cell = float(cell)
+        self.origin = lo - SDF_PAD_CELLS * self.cell
+        self.shape = tuple(
+            int(n) for n in np.ceil((hi - lo) / self.cell).astype(int) + 2 * SDF_PAD_CELLS + 1
+        )
+        axes = [self.origin[i] + self.cell * np.arange(self.shape[i]) for i in range(3)]
+        nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        self.field = kernels.mesh_distances(nodes, *exact.tables())
+
+    def kernel_shape(self) -> KernelShape:
+        prm = np.array([*self.origin, self.cell, *self.shape], dtype=float)
+        return KernelShape(kernels.SHAPE_GRID, prm, self.field)
+
+
+def _morton_order(p: np.ndarray) -> np.ndarray:
+    """Indices sorting points `p (N, 3)` along a Z-order curve (10 bits per axis)."""
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    cell = np.clip(((p - lo) / np.maximum(hi - lo, 1e-12) * 1023).astype(np.int64), 0, 1023)
+    code = np.zeros(len(p), dtype=np.int64)
+    for bit in range(10):
+        for axis in range(3):
+            code |= ((cell[:, axis] >> bit) & 1) << (3 * bit + axis)
+    return np.argsort(code, kind="stable")
 
 
 class _MeshField(_Shape):
-    """Exact-candidate hash grid over a closed triangle mesh, filled on first use.
+    """Exact closest points of a closed triangle mesh (`kernels.mesh_distances`).
 
-    A cell with centre c and half-diagonal r stores the faces f with
-    dist(c, f) <= D(c) + 2r, D(c) the distance from c to the mesh: by the triangle
-    inequality they include the nearest face of every point of the cell, so the
-    query is exact. Queries are grouped by candidate count so that a cell with a few
-    faces is not padded to the longest list; lists longer than `_MAX_CANDIDATES` keep
-    the faces nearest c (approximate there).
+    The faces are sorted along a Z-order curve into blocks of `kernels.MESH_BLOCK`; a
+    block, then a face, is skipped when its bounding ball lies farther than the best
+    face so far, and the previous query's best face seeds the bound, so a batch of
+    nearby points costs microseconds each, growing with F / MESH_BLOCK. Signs and
+    on-surface normals come from the angle-weighted pseudo-normals of the nearest
+    feature (face, edge or vertex).
     """
-
-    _OFFSET = 1 << 20
-    _MAX_CELLS = 1_000_000
-    _MAX_CANDIDATES = 256
 
     def __init__(self, mesh: trimesh.Trimesh):
         tri = np.asarray(mesh.triangles, dtype=float)
-        self._a = tri[:, 0]
-        self._ab = tri[:, 1] - tri[:, 0]
-        self._ac = tri[:, 2] - tri[:, 0]
+        order = _morton_order(tri.mean(axis=1))  # neighbouring faces in the same block
+        tri = tri[order]
+        self._a = np.ascontiguousarray(tri[:, 0])
+        self._ab = np.ascontiguousarray(tri[:, 1] - tri[:, 0])
+        self._ac = np.ascontiguousarray(tri[:, 2] - tri[:, 0])
         self._centroid = tri.mean(axis=1)
         self._rho = np.linalg.norm(tri - self._centroid[:, None], axis=2).max(axis=1)
-        self._centroid_tree = cKDTree(self._centroid)
-        fn = np.asarray(mesh.face_normals, dtype=float)
-        fue = mesh.faces_unique_edges  # edges (v0 v1), (v1 v2), (v2 v0) of each face
+        fn = np.asarray(mesh.face_normals, dtype=float)[order]
+        fue = mesh.faces_unique_edges[order]  # edges (v0 v1), (v1 v2), (v2 v0) of each face
         en = np.zeros((len(mesh.edges_unique), 3))
         np.add.at(en, fue.ravel(), np.repeat(fn, 3, axis=0))
         vn = np.zeros((len(mesh.vertices), 3))
-        np.add.at(
-            vn, mesh.faces.ravel(), (mesh.face_angles[..., None] * fn[:, None]).reshape(-1, 3)
-        )
+        angles = mesh.face_angles[order]
+        np.add.at(vn, mesh.faces[order].ravel(), (angles[..., None] * fn[:, None]).reshape(-1, 3))
         en /= np.linalg.norm(en, axis=1, keepdims=True)
         vn /= np.linalg.norm(vn, axis=1, keepdims=True)
-        f = mesh.faces
-        # indexed by the region codes of _closest_on_triangles
+        f = mesh.faces[order]
+        # indexed by the region codes of kernels._closest_on_triangle
         self._pseudo = np.stack(
             [
                 fn,
@@ -453,116 +547,30 @@ class _MeshField(_Shape):
             ],
             axis=1,
         )
-        self._cell = float(np.clip(0.5 * np.median(mesh.edges_unique_length), 5e-4, 2e-3))
-        self._r = self._cell * math.sqrt(3) / 2
-        self._clear()
+        self._bounds = np.asarray(mesh.bounds, dtype=float)
+        nb = -(-len(tri) // kernels.MESH_BLOCK)
+        self._block_centre = np.empty((nb, 3))
+        self._block_radius = np.empty(nb)
+        for b in range(nb):
+            rows = slice(b * kernels.MESH_BLOCK, (b + 1) * kernels.MESH_BLOCK)
+            c = self._centroid[rows].mean(axis=0)
+            self._block_centre[b] = c
+            self._block_radius[b] = np.max(
+                np.linalg.norm(self._centroid[rows] - c, axis=1) + self._rho[rows]
+            )
 
-    def _clear(self) -> None:
-        self._keys = np.empty(0, dtype=np.int64)  # sorted cell keys
-        self._rows = np.empty(0, dtype=np.int64)  # their cell rows
-        self._start = np.empty(0, dtype=np.int64)  # per row: first candidate
-        self._count = np.empty(0, dtype=np.int64)  # per row: number of candidates
-        # per candidate, concatenated over rows: face f and its supporting plane at the
-        # cell centre c, d_f(q) >= u_f(c).q + beta_f with beta_f = d_f(c) - u_f(c).c
-        self._faces = np.empty(0, dtype=np.int64)
-        self._beta = np.empty(0)
-        self._uc = np.empty((0, 3))
+    def tables(self) -> tuple[np.ndarray, ...]:
+        """The face tables of `kernels.mesh_distances` (faces, then their blocks)."""
+        return (
+            self._a, self._ab, self._ac, self._pseudo, self._centroid, self._rho,
+            self._block_centre, self._block_radius,
+        )  # fmt: skip
 
     def query(self, q):
-        rows = self._cell_rows(q)
-        start, count = self._start[rows], self._count[rows]
-        # the face nearest the cell centre gives an upper bound d0 ...
-        best = self._faces[start]
-        p, region = _closest_on_triangles(q, self._a[best], self._ab[best], self._ac[best])
-        d2 = np.einsum("ij,ij->i", q - p, q - p)
-        # ... and d_f is convex, so d_f(q) >= d_f(c) + u_f(c).(q - c) rules most faces out
-        rest = count - 1
-        qi = np.repeat(np.arange(len(q)), rest)
-        k = start[qi] + 1 + np.arange(len(qi)) - np.repeat(np.cumsum(rest) - rest, rest)
-        lower = np.einsum("ij,ij->i", self._uc[k], q[qi]) + self._beta[k]
-        hit = lower < np.sqrt(d2[qi])
-        qi, k = qi[hit], k[hit]
-        if len(qi):
-            f = self._faces[k]
-            pk, rk = _closest_on_triangles(q[qi], self._a[f], self._ab[f], self._ac[f])
-            dk = np.einsum("ij,ij->i", q[qi] - pk, q[qi] - pk)
-            order = np.lexsort((dk, qi))
-            first = order[np.r_[True, qi[order][1:] != qi[order][:-1]]]
-            win = first[dk[first] < d2[qi[first]]]
-            j = qi[win]
-            p[j], d2[j], best[j], region[j] = pk[win], dk[win], f[win], rk[win]
-        pseudo = self._pseudo[best, region]
-        diff = q - p
-        dist = np.sqrt(d2)
-        d = np.where(np.einsum("ij,ij->i", diff, pseudo) < 0, -dist, dist)
-        return p, _outward(diff, d, pseudo), d
+        field = kernels.mesh_distances(np.ascontiguousarray(q, dtype=float), *self.tables())
+        d = field[:, 0]
+        n = field[:, 1:]
+        return q - d[:, None] * n, n, d
 
-    def _cell_rows(self, q: np.ndarray) -> np.ndarray:
-        ijk = np.clip(np.floor(q / self._cell), 1 - self._OFFSET, self._OFFSET - 1).astype(np.int64)
-        u = ijk + self._OFFSET
-        key = (u[:, 0] << 42) | (u[:, 1] << 21) | u[:, 2]
-        pos = np.searchsorted(self._keys, key)
-        found = np.zeros(len(key), dtype=bool)
-        if len(self._keys):
-            found = self._keys[np.minimum(pos, len(self._keys) - 1)] == key
-        if not found.all():
-            new_keys, first = np.unique(key[~found], return_index=True)
-            if len(self._keys) + len(new_keys) > self._MAX_CELLS:  # bound memory: start afresh
-                self._clear()
-                found[:] = False
-                new_keys, first = np.unique(key, return_index=True)
-            self._add_cells(new_keys, (ijk[~found][first] + 0.5) * self._cell)
-            pos = np.searchsorted(self._keys, key)
-        return self._rows[pos]
-
-    def _add_cells(self, keys: np.ndarray, centres: np.ndarray) -> None:
-        chunk = 4096
-        for i in range(0, len(centres), chunk):
-            part = centres[i : i + chunk]
-            faces, dc, uc, count = self._candidates(part)
-            self._start = np.concatenate([self._start, len(self._faces) + np.cumsum(count) - count])
-            self._count = np.concatenate([self._count, count])
-            self._faces = np.concatenate([self._faces, faces])
-            beta = dc - np.einsum("ij,ij->i", uc, np.repeat(part, count, axis=0))
-            self._beta = np.concatenate([self._beta, beta])
-            self._uc = np.concatenate([self._uc, uc])
-        keys = np.concatenate([self._keys, keys])
-        rows = np.concatenate([self._rows, np.arange(len(self._rows), len(keys))])
-        order = np.argsort(keys, kind="stable")
-        self._keys, self._rows = keys[order], rows[order]
-
-    def _candidates(self, c: np.ndarray) -> tuple[np.ndarray, ...]:
-        """Candidates of cells with centres `c (m, 3)`, nearest first, concatenated.
-
-        Returns their faces, distances d_f(c), unit gradients u_f(c) and counts per cell.
-
-        Face f can be nearest somewhere in the cell (|q - c| <= r) only if
-        d_f(c) - D(c) <= r max |u_f - u_g| over the cell, g the face nearest c and u the
-        unit gradients of the face distances. |u_f - u_g| <= 2, and away from the surface
-        (D > r) it is at most |u_f(c) - u_g(c)| + 2r / (D - r), since a distance
-        gradient is 1/d-Lipschitz: far cells then keep only a few faces.
-        """
-        m = len(c)
-        upper, _ = self._centroid_tree.query(c)  # a centroid lies on its face: D <= upper
-        balls = self._centroid_tree.query_ball_point(c, upper + 2 * self._r + self._rho.max())
-        ri = np.repeat(np.arange(m), [len(b) for b in balls])
-        fi = np.concatenate(balls).astype(np.int64)
-        near = np.linalg.norm(c[ri] - self._centroid[fi], axis=1) - self._rho[fi]
-        ri, fi = ri[near <= upper[ri] + 2 * self._r], fi[near <= upper[ri] + 2 * self._r]
-        p, _ = _closest_on_triangles(c[ri], self._a[fi], self._ab[fi], self._ac[fi])
-        diff = c[ri] - p
-        dist = np.linalg.norm(diff, axis=1)
-        order = np.lexsort((dist, ri))
-        ri, fi, dist, diff = ri[order], fi[order], dist[order], diff[order]
-        first = np.searchsorted(ri, np.arange(m))  # each row's nearest face comes first
-        d_c = dist[first][ri]  # D(c) of each pair's cell
-        u = diff / np.maximum(dist, 1e-300)[:, None]
-        far = d_c > 1.5 * self._r
-        spread = np.linalg.norm(u - u[first][ri], axis=1)
-        spread += 2 * self._r / np.where(far, d_c - self._r, 1.0)
-        slack = self._r * np.where(far, np.minimum(spread, 2.0), 2.0)
-        keep = dist <= d_c + slack + 1e-12
-        ri, fi, dist, u = ri[keep], fi[keep], dist[keep], u[keep]
-        rank = np.arange(len(ri)) - np.searchsorted(ri, np.arange(m))[ri]
-        take = rank < self._MAX_CANDIDATES
-        return fi[take], dist[take], u[take], np.bincount(ri[take], minlength=m)
+    def kernel_shape(self) -> KernelShape:
+        return MeshSdf(self, *self._bounds).kernel_shape()

@@ -24,6 +24,9 @@ from handoff_core.gws import GwsParams
 from handoff_core.heuristics import DEFAULT_VERTEX_K, HeuristicWeights
 from handoff_core.quality import HULL_PENALTY
 
+BACKENDS = ("compiled", "numpy")
+"""Implementations of the annealer's costs (`cost_models.BACKENDS`)."""
+
 
 class Range(NamedTuple):
     """An inclusive range [low, high] of a tunable, in its unit."""
@@ -90,6 +93,8 @@ class SearchParams:
     - `gws_mu`, `gws_cone_edges`: friction coefficient and cone edges of the GWS; the
       hander's and the receiver's must agree for q_h and Q_r to share one scale
       (`algorithm1.evaluate_pairs` passes the hander's on).
+    - `backend`: how the annealer's costs are computed, "compiled" (numba kernels,
+      `handoff_core.kernels`) or "numpy" (the reference); both give the same plans.
     """
 
     n_iterations: int = 70_000
@@ -101,12 +106,17 @@ class SearchParams:
     pool: int = 40
     gws_mu: float = 0.5
     gws_cone_edges: int = 8
+    backend: str = "compiled"
 
     def validate(self) -> None:
         """Refuse parameters that cannot give a plan, naming the field and the reason."""
         for f in fields(self):
             if f.name in RANGES:
                 check_range(f.name, getattr(self, f.name))
+        if self.backend not in BACKENDS:
+            raise ParameterError(
+                "backend", f"backend must be one of {', '.join(BACKENDS)}, got {self.backend!r}"
+            )
         if self.k > self.n_iterations:
             raise ParameterError(
                 "k", f"k ({self.k}) must not exceed n_iterations ({self.n_iterations})"

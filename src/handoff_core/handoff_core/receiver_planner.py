@@ -168,6 +168,7 @@ class ReceiverPlanner:
             vertex_k=params.vertex_k,
             target_angle=params.target_angle,
             clearance=params.clearance,
+            backend=params.backend,
         )
         result = search_pre_grasps(cost, params, progress, "receiver annealing")
         timing["annealing"] = time.perf_counter() - t_start

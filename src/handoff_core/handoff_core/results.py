@@ -191,7 +191,11 @@ class RankedGrasp:
 
 @dataclass
 class HandoffPlan:
-    """The ranked answer to one planning request."""
+    """The ranked answer to one planning request.
+
+    `shortfall`: why fewer than the K requested grasps were found ("found 2 of 6: ..."),
+    empty when K were.
+    """
 
     object_name: str
     grasps: list[RankedGrasp]
@@ -200,6 +204,7 @@ class HandoffPlan:
     gws: dict[str, float]
     rejected: list[GraspResult] = field(default_factory=list)
     stats: dict[str, float] = field(default_factory=dict)
+    shortfall: str = ""
 
     def to_dict(self) -> dict:
         """The `handoff plan --json` document."""
@@ -210,6 +215,7 @@ class HandoffPlan:
             "timing": {k: float(v) for k, v in self.timing.items()},
             "stats": dict(self.stats),
             "rejected": [rejection_to_dict(r) for r in self.rejected],
+            "shortfall": self.shortfall,
         }
 
 

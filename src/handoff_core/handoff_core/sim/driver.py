@@ -10,6 +10,14 @@ default), paced with a monotonic clock. When the machine cannot keep up, the sim
 runs slower than real time rather than taking larger steps; it never catches up in bursts
 of more than `max_lag` [s]. `real_time=False` steps as fast as possible (tests, tools).
 
+Idle: physics is stepped only while something can change: a trajectory runs, a gripper
+command is pending, a command ran less than `settle` [s] ago, or a body still moves (a
+joint faster than `REST_JOINT_SPEED` or the object faster than `REST_OBJECT_SPEED`, over
+`settle`). At rest the thread sleeps until a command arrives (looking every
+`IDLE_WAIT`) and the world stays exactly as it was: the object where it lies, the last
+joint-state snapshot still valid (the node goes on publishing it at its rate). A resting
+simulator takes under 1 % of a core (0.4 % measured) instead of half a core.
+
 Results: every finished or refused trajectory and every gripper command ends with one
 `DriverEvent` passed to `on_event` (called on the simulation thread; keep it short).
 """
@@ -32,6 +40,13 @@ from handoff_core.scene import Scene
 from handoff_core.sim.gripper import GripperReport
 from handoff_core.sim.robot import JointStateSnapshot
 from handoff_core.sim.world import SimParams, SimWorld
+
+REST_JOINT_SPEED = 1e-3
+"""Joint speed [rad/s] under which an arm or finger joint is at rest."""
+REST_OBJECT_SPEED = 1e-3
+"""Object speed [m/s, and rad/s for its rotation] under which it is at rest."""
+IDLE_WAIT = 0.05
+"""Longest sleep [s] of the idle loop between two looks (a command or `stop` wakes it)."""
 
 
 @dataclass(frozen=True)
@@ -60,6 +75,7 @@ class SimDriver:
         on_event: Callable[[DriverEvent], None] | None = None,
         snapshot_period: float = 0.005,
         max_lag: float = 0.1,
+        settle: float = 0.25,
     ) -> None:
         self.scene = scene
         self.arm_names = list(scene.arms) if arms is None else list(arms)
@@ -69,6 +85,9 @@ class SimDriver:
         self.on_event = on_event or (lambda _event: None)
         self.snapshot_period = snapshot_period
         self.max_lag = max_lag
+        self.settle = settle
+        self._wake = threading.Event()
+        self.idle_waits = 0  # times the loop slept at rest instead of stepping
         self._commands: list[tuple[Callable[[SimWorld], object], Future]] = []
         self._lock = threading.Lock()
         self._snapshots: dict[str, JointStateSnapshot] = {}
@@ -92,6 +111,7 @@ class SimDriver:
     def stop(self) -> None:
         """Stop stepping and release the physics client."""
         self._stop.set()
+        self._wake.set()
         if self._thread.is_alive():
             self._thread.join(timeout=10.0)
 
@@ -112,6 +132,7 @@ class SimDriver:
         future: Future = Future()
         with self._lock:
             self._commands.append((fn, future))
+        self._wake.set()
         return future.result(timeout)
 
     def submit_trajectory(self, arm: str, trajectory: Trajectory) -> None:
@@ -240,13 +261,38 @@ class SimDriver:
         finally:
             world.close()
 
+    def _busy(self, world: SimWorld) -> bool:
+        """A trajectory runs or a gripper command is pending."""
+        return bool(self._pending_gripper) or any(u.executor.busy for u in world.units.values())
+
+    def _moving(self, world: SimWorld) -> bool:
+        """A joint or the object moves faster than the rest speeds (module docstring)."""
+        with self._lock:
+            snaps = list(self._snapshots.values())
+        if any(np.any(np.abs(s.velocities) > REST_JOINT_SPEED) for s in snaps):
+            return True
+        if world.object is None:
+            return False
+        v, w = world.object.velocity()
+        return bool(np.linalg.norm(v) > REST_OBJECT_SPEED or np.linalg.norm(w) > REST_OBJECT_SPEED)
+
     def _run(self, world: SimWorld) -> None:
         dt = self.params.time_step
         every = max(1, round(self.snapshot_period / dt))
+        settle_steps = max(1, round(self.settle / dt))
+        quiet = 0  # steps since something last changed or moved
         deadline = time.monotonic()
         while not self._stop.is_set():
             with self._lock:
                 commands, self._commands = self._commands, []
+            if commands:
+                quiet = 0
+            elif quiet >= settle_steps and not self._busy(world):
+                self.idle_waits += 1
+                self._wake.wait(IDLE_WAIT)
+                self._wake.clear()
+                deadline = time.monotonic()
+                continue
             for fn, future in commands:
                 try:
                     future.set_result(fn(world))
@@ -278,8 +324,11 @@ class SimDriver:
                     fut.set_result(report)
             self.steps += 1
             self.sim_time = world.time
+            quiet += 1
             if self.steps % every == 0:
                 self._snapshot(world)
+                if self._busy(world) or self._moving(world):
+                    quiet = 0
             if self.real_time:
                 deadline += dt
                 now = time.monotonic()

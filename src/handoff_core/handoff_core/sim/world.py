@@ -21,9 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pybullet
 import yaml
-from pybullet_utils.bullet_client import BulletClient
 
 from handoff_core.arm import load_arm
 from handoff_core.errors import SceneError
@@ -33,7 +31,12 @@ from handoff_core.scene import Scene
 from handoff_core.sim.bodies import DEFAULT_DENSITY, ObjectBody, create_table
 from handoff_core.sim.executor import DEFAULT_TOLERANCE, TrajectoryExecutor
 from handoff_core.sim.gripper import GripperController, GripperParams
+from handoff_core.sim.quiet import silenced_fds
 from handoff_core.sim.robot import SimArm
+
+with silenced_fds():  # the banner PyBullet prints on import
+    import pybullet
+    from pybullet_utils.bullet_client import BulletClient
 
 GRAVITY = 9.81
 
@@ -100,9 +103,10 @@ class SimWorld:
         names = list(scene.arms) if arms is None else list(arms)
         for n in names:
             scene.arm(n)
-        self.client = BulletClient(
-            connection_mode=pybullet.GUI if self.params.gui else pybullet.DIRECT
-        )
+        with silenced_fds():
+            self.client = BulletClient(
+                connection_mode=pybullet.GUI if self.params.gui else pybullet.DIRECT
+            )
         c = self.client
         c.setGravity(0.0, 0.0, -GRAVITY)
         c.setPhysicsEngineParameter(

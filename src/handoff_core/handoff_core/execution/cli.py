@@ -1,0 +1,140 @@
+"""The `handoff execute` subcommand: the five phases of a handoff in PyBullet, without ROS.
+
+    handoff execute --object ID|MESH [--seed S] [--scene F] [--json]
+
+Plans with Algorithm 1 (n_h, K_h, n_r, K_r: the thesis' 70,000 and 6 by default), then
+executes the hander grasp, carry, receiver grasp, release and retreat, and place
+(`executive.HandoffExecutive`). Progress goes to stderr. With `--json` stdout is exactly
+one JSON object (`HandoffResult.to_dict()`): what PyBullet's C library prints on file
+descriptor 1 while connecting is moved to stderr (`stdout_to_stderr`). Exit status 0 when
+the handoff succeeded, 1 when it failed (the failure code and its reason are printed),
+2 on bad input. `register(subparsers)` adds the subcommand to the `handoff` parser.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import os
+import sys
+from collections.abc import Iterator
+
+from handoff_core.errors import HandoffError
+from handoff_core.execution.executive import HandoffExecutive
+from handoff_core.execution.params import ExecutionParams
+from handoff_core.execution.records import HandoffResult
+from handoff_core.scene import DEFAULT_SCENE
+from handoff_core.sim.world import SimParams
+
+
+@contextlib.contextmanager
+def stdout_to_stderr() -> Iterator[None]:
+    """Point file descriptor 1 at stderr for the block (C libraries' prints included)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add `execute` to the `handoff` subcommands; returns its parser."""
+    d, sim = ExecutionParams(), SimParams()
+    p = subparsers.add_parser(
+        "execute", help="plan and execute a whole handoff in PyBullet (thesis §1, steps 1-5)"
+    )
+    p.add_argument("--object", required=True, help="known object id or STL/OBJ/PLY mesh path")
+    p.add_argument("--seed", type=int, default=d.seed, help="planner seed")
+    p.add_argument("--scene", default=d.scene, help=f"scene file (default {DEFAULT_SCENE})")
+    p.add_argument("--rank", type=int, default=d.rank, help="first hander rank tried")
+    p.add_argument("--n-hander", type=int, default=d.n_hander, help="n_h")
+    p.add_argument("--k-hander", type=int, default=d.k_hander, help="K_h")
+    p.add_argument("--n-receiver", type=int, default=d.n_receiver, help="n_r")
+    p.add_argument("--k-receiver", type=int, default=d.k_receiver, help="K_r")
+    p.add_argument("--workers", type=int, default=d.workers, help="receiver processes")
+    p.add_argument(
+        "--plan-receivers",
+        action="store_true",
+        help="try the plan's receiver grasps instead of searching them again for the "
+        "hander grasp as it is held",
+    )
+    p.add_argument(
+        "--finger-force",
+        type=float,
+        default=None,
+        help="per-finger force limit [N] (default: the gripper's rated grip force / fingers)",
+    )
+    p.add_argument("--density", type=float, default=sim.density, help="object density [kg/m^3]")
+    p.add_argument("--gui", action="store_true", help="show the PyBullet GUI")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.set_defaults(func=cmd_execute)
+    return p
+
+
+def execution_params(args: argparse.Namespace) -> ExecutionParams:
+    """ExecutionParams of the parsed arguments (validated by the executive)."""
+    return ExecutionParams(
+        seed=args.seed,
+        n_hander=args.n_hander,
+        k_hander=args.k_hander,
+        n_receiver=args.n_receiver,
+        k_receiver=args.k_receiver,
+        workers=args.workers,
+        rank=args.rank,
+        replan_receivers=not args.plan_receivers,
+        scene=args.scene,
+        sim=SimParams(gui=args.gui, density=args.density, finger_force=args.finger_force),
+    )
+
+
+def format_result(r: HandoffResult) -> str:
+    """One line per phase (outcome, wall and simulated time, the numbers), then the verdict."""
+    lines = []
+    for rec in r.phases:
+        d = rec.min_robot_distance
+        lines.append(
+            f"{rec.phase.value:<16} {'ok' if rec.success else 'FAILED':<6} "
+            f"{rec.wall_time:6.1f} s wall {rec.sim_time:6.1f} s sim  "
+            f"arms {'>1 m' if not math.isfinite(d) else f'{100 * d:.1f} cm'} apart at least, "
+            f"slip {100 * rec.object_displacement:.1f} cm, "
+            f"arm contacts {rec.robot_contact_steps}, support contacts "
+            f"{rec.support_contact_steps}: {rec.message}"
+        )
+    verdict = "SUCCESS" if r.success else f"FAILED {r.failure.name} ({r.failure.value})"
+    lines.append(
+        f"handoff {r.object} seed {r.seed}: {verdict}; hander rank {r.hander_rank}, receiver "
+        f"grasp {r.receiver_index}; object {100 * r.final_position_error:.1f} cm, "
+        f"{math.degrees(r.final_rotation_error):.1f} deg from the final pose; "
+        f"{r.timing.get('total', 0.0):.1f} s"
+    )
+    if not r.success:
+        lines.append(f"  {r.message}")
+    return "\n".join(lines)
+
+
+def cmd_execute(args: argparse.Namespace) -> int:
+    """Run the handoff; 0 success, 1 failed handoff, 2 bad input."""
+
+    def progress(phase: str, text: str) -> None:
+        if not args.quiet:
+            print(f"  [{phase}] {text}", file=sys.stderr, flush=True)
+
+    try:
+        with stdout_to_stderr():
+            executive = HandoffExecutive(args.object, execution_params(args), progress)
+            result = executive.run()
+    except HandoffError as exc:
+        print(f"handoff execute: error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(result.to_dict(), indent=2))
+    else:
+        print(format_result(result))
+    return 0 if result.success else 1

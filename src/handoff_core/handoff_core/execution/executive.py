@@ -1,0 +1,889 @@
+"""The whole handoff, executed: the five steps of thesis §1 run by physics in PyBullet.
+
+Every arm motion is planned by the motion stack (`MotionPlanner`: IK, OMPL, Cartesian
+path, TOPP-RA, dense collision check) and executed by the arm's position motors; the
+grippers close until their fingers stall. Nothing welds the object to a hand: it is held
+by contact forces and friction only, and it is never teleported after the start.
+
+0. Setup: both arms at home, the object settles on the table; Algorithm 1 plans the
+   ranked hander grasps and their receivers for that settled pose (`plan_for_pose`),
+   unless a plan is given (e.g. the one `/plan_handoff` returned).
+1. Hander grasp: the first motion-feasible grasp from `params.rank` down the Q_p ranking
+   (`plan_ranked_grasps`, among the grasps that can also present the object and retreat,
+   `choice.GraspChecks.presentable`; with `lookahead` first those whose planned receivers
+   include one that can take and place it, `receivable`), fingers in the approach
+   posture, transit and straight approach, pre-shape, close until stall, lift
+   `lift_height` straight up. Lifted when the object rose at least `min_lift_fraction`
+   of that, is off the table and touches the hand.
+2. Carry: the palm goes to X_WG = X_WO_handoff X_OG, X_OG being the object's pose in the
+   palm measured in the simulator after the lift (so the object, not the palm, arrives
+   at the scene's handoff pose), planned with the object attached to the hand and the
+   fingers at their measured closed posture (`attached.HandModels`).
+3. Receiver approach and grasp: the object's pose X_WO is read from the simulator (in
+   place of perception). The receiver grasps (X_OG_r in the object frame) are planned
+   on the object where it is held: Algorithm 1 steps 4-5 re-run for the hander grasp as
+   measured (palm pose and finger joints), up to `receiver_rounds` searches, or the
+   plan's receivers with `replan_receivers` off. They give the palm goals
+   X_BrG = X_WBr^-1 X_WO X_OG_r; those with a receiver IK solution there are tried in
+   q_r order, those that can also set the object down first
+   (`choice.GraspChecks.receiver_order`), each through `plan_to_pose` (OMPL to the
+   pre-grasp with the hander arm, its closed gripper and the held object as obstacles,
+   straight approach along the palm axis in the pre-shape posture); a grasp whose
+   closing sweep would touch the hander's hand, or whose hand the hander's opening or
+   retreat would touch, is skipped (§3.3.2). The receiver pre-shapes, approaches and
+   closes until its fingers stall.
+4. Release and retreat: the hander opens towards its pre-shape until it lets go,
+   retreats `retreat_distance` along its palm's -z axis (checked against the receiver
+   arm and the object), then returns home with the receiver, its hand and the object it
+   holds as obstacles. When the hander has no straight retreat (its palm at the edge of
+   its workspace or near a singularity) it moves to the retreated pose by any free
+   path, and failing that the receiver withdraws the object along its own palm axis;
+   then the hander goes home.
+5. Place: the receiver carries the object (attached, as in 2) to `place_height` above
+   the final pose (or a pose equivalent to it under the object's symmetries), descends
+   straight to the lowest release height its opening hand allows
+   (`choice.GraspChecks.release_height`; the descent stops early if the object touches
+   the table), opens to its pre-shape, withdraws along its palm axis, and the object
+   settles.
+
+Success: the object ends within `position_tolerance` and `rotation_tolerance` of the
+final pose (the angle measured modulo the object's symmetries, `final_pose`), the arms
+never touched (no PyBullet contact between any of their links during the whole run) and
+the object touched neither the table nor the floor between the lift-off and the place's
+descent (`monitor.StepMonitor`). Otherwise the handoff ends at the first failure with
+one `HandoffFailure` code, the phase, a text and the numbers.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import replace
+
+import numpy as np
+
+from handoff_core.algorithm1 import plan_handoff
+from handoff_core.errors import HandoffError, TrajectoryError
+from handoff_core.execution.attached import HandModels, HandState
+from handoff_core.execution.choice import GraspChecks, Release
+from handoff_core.execution.codes import HandoffFailure, Phase
+from handoff_core.execution.final_pose import final_pose_on_table, pose_error
+from handoff_core.execution.monitor import StepMonitor
+from handoff_core.execution.params import ExecutionParams
+from handoff_core.execution.records import HandoffResult, PhaseRecord
+from handoff_core.hander_planner import HanderPlanner
+from handoff_core.motion.pipeline import MotionPlanner
+from handoff_core.motion.types import MotionResult, WorldState
+from handoff_core.objects import GraspObject, load_object
+from handoff_core.params import HanderParams, ReceiverParams
+from handoff_core.receiver_planner import ReceiverPlanner
+from handoff_core.results import HandoffPlan, RankedGrasp, ReceiverPair, RejectionCode
+from handoff_core.scene import Scene, load_scene
+from handoff_core.sim.trial import CLOSER_PRE_GRASP, approach_posture, blend_posture
+from handoff_core.sim.world import ArmUnit, SimWorld
+from handoff_core.transforms import invert_pose
+
+HANDER, RECEIVER = "hander", "receiver"
+
+COLLISION_REASONS = frozenset(
+    {
+        RejectionCode.GOAL_COLLISION,
+        RejectionCode.APPROACH_COLLISION,
+        RejectionCode.TRAJECTORY_COLLISION,
+    }
+)
+"""Motion failures that mean "there is an IK solution, but it collides"."""
+
+ProgressFn = Callable[[str, str], None]
+"""(phase, text): a line of progress."""
+
+
+class PhaseFailedError(Exception):
+    """Ends the handoff in the current phase with a code, a text and numbers."""
+
+    def __init__(self, code: HandoffFailure, message: str, **numbers: float) -> None:
+        super().__init__(message)
+        self.code = code
+        self.message = message
+        self.numbers = numbers
+
+
+def create_floor(client) -> int:
+    """A static plane z = 0 of W (the floor under the table), for the drop check."""
+    shape = client.createCollisionShape(client.GEOM_PLANE)
+    return client.createMultiBody(0.0, shape, -1, [0.0, 0.0, 0.0])
+
+
+def plan_for_pose(
+    scene: Scene, obj: GraspObject, X_WO: np.ndarray, params: ExecutionParams
+) -> HandoffPlan:
+    """Algorithm 1 (hander grasps ranked by Q_p with their receivers) for obj at X_WO."""
+    hander = HanderPlanner.from_scene(scene, HANDER)
+    receiver = ReceiverPlanner.from_scene(scene, RECEIVER)
+    return plan_handoff(
+        hander,
+        receiver,
+        obj,
+        invert_pose(scene.arm(HANDER).X_WB) @ X_WO,
+        HanderParams(n_iterations=params.n_hander, k=params.k_hander, seed=params.seed),
+        ReceiverParams(
+            n_iterations=params.n_receiver,
+            k=params.k_receiver,
+            seed=params.seed,
+            target_angle=scene.target_angle(),
+        ),
+        None,
+        params.workers,
+    )
+
+
+class HandoffExecutive:
+    """One executed handoff of one object; build, then `run()` once."""
+
+    def __init__(
+        self,
+        object_spec: str | GraspObject,
+        params: ExecutionParams | None = None,
+        progress: ProgressFn | None = None,
+    ) -> None:
+        self.params = params or ExecutionParams()
+        self.params.validate()
+        self.scene: Scene = load_scene(self.params.scene)
+        if self.scene.X_WO_final is None:
+            raise HandoffError(f"scene {self.scene.path} has no final.X_WO (where to place)")
+        self.obj = object_spec if isinstance(object_spec, GraspObject) else load_object(object_spec)
+        self.progress = progress or (lambda _phase, _text: None)
+        self.result = HandoffResult(object=self.obj.name, seed=self.params.seed)
+        self.X_WO_target = final_pose_on_table(self.scene, self.scene.X_WO_final, self.obj.vertices)
+        self.result.X_WO_target = self.X_WO_target
+        self.motion = MotionPlanner.from_scene(
+            self.scene, replace(self.params.motion, seed=self.params.seed)
+        )
+        self.hands = HandModels(self.motion)
+        self.checks = GraspChecks(self.hands, self.obj, self.params, self.X_WO_target)
+        self.world: SimWorld | None = None
+        self.monitor: StepMonitor | None = None
+        self.record: PhaseRecord | None = None
+        self.X_WO_rest: np.ndarray | None = None
+        self.grasp: RankedGrasp | None = None
+        self.plan: HandoffPlan | None = None
+        self.pre_shape: dict[str, np.ndarray] = {}
+
+    # ------------------------------------------------------------------ simulation
+    def _unit(self, arm: str) -> ArmUnit:
+        return self.world.unit(arm)
+
+    def _step(self) -> list[tuple[str, object]]:
+        finished = self.world.step()
+        self.monitor.after_step()
+        return finished
+
+    def _wait(self, seconds: float) -> None:
+        for _ in range(math.ceil(seconds / self.params.sim.time_step - 1e-9)):
+            self._step()
+
+    def _gripper(self, arm: str, q: np.ndarray | None = None) -> None:
+        """Shape the fingers to q (None: close until they stall); steps until done."""
+        gripper = self._unit(arm).gripper
+        if q is None:
+            gripper.close()
+        else:
+            gripper.shape(q)
+        while not gripper.done:
+            self._step()
+
+    def _execute(
+        self, arm: str, trajectory, what: str, stop: Callable[[], bool] | None = None
+    ) -> bool:
+        """Run a planned trajectory on `arm` to its end; PhaseFailedError when blocked.
+
+        stop: checked after every step; when it holds, the arm stops where it is (a
+        guarded move) and False is returned. True when the trajectory ran to its end.
+        """
+        unit = self._unit(arm)
+        try:
+            plan = unit.executor.prepare(trajectory)
+        except TrajectoryError as exc:  # the arm is away from the start: blocked
+            raise PhaseFailedError(
+                self._blocked_code(), f"{arm} cannot start the {what}: {exc}"
+            ) from None
+        unit.executor.start(plan)
+        while True:
+            finished = self._step()
+            if stop is not None and stop() and unit.executor.busy:
+                unit.executor.cancel()
+                self.record.numbers[f"{what}_stopped_at"] = self.world.time
+                return False
+            for name, report in finished:
+                if name != arm:
+                    continue
+                self.record.numbers[f"{what}_duration"] = float(report.duration)
+                self.record.numbers[f"{what}_tracking_error"] = float(report.final_error)
+                if report.final_error > self.params.blocked_tolerance:
+                    self._check_robots(self._blocked_code(), f"{arm}'s {what}")
+                    raise PhaseFailedError(
+                        self._blocked_code(), f"{arm} did not complete the {what}: {report.message}"
+                    )
+                return True
+
+    def _blocked_code(self) -> HandoffFailure:
+        """A motion blocked by a collision: the code of the phase it happened in."""
+        return {
+            Phase.HANDER_GRASP: HandoffFailure.HANDER_GRASP_FAILED,
+            Phase.CARRY: HandoffFailure.HANDER_GRASP_FAILED,
+            Phase.RECEIVER_GRASP: HandoffFailure.RECEIVER_APPROACH_COLLISION,
+            Phase.RELEASE_RETREAT: HandoffFailure.HANDER_RETREAT_COLLISION,
+            Phase.PLACE: HandoffFailure.PLACE_FAILED,
+        }[self.record.phase]
+
+    def _open_until_free(self, arm: str, q_open: np.ndarray) -> float:
+        """Open `arm`'s fingers towards q_open only until they have let go of the object.
+
+        The fingers stop where they are once no gripper link has touched the object for
+        `free_time` [s] (or at q_open): they sweep no further than needed towards the other
+        hand. Returns the largest joint opening [rad].
+        """
+        gripper = self._unit(arm).gripper
+        q_start = gripper.positions()
+        gripper.shape(q_open)
+        free_steps = 0
+        needed = math.ceil(self.params.free_time / self.params.sim.time_step)
+        while not gripper.done:
+            self._step()
+            free_steps = 0 if self._contacts(arm) else free_steps + 1
+            if free_steps >= needed:
+                gripper.shape(gripper.positions())
+                break
+        return float(np.max(np.abs(gripper.positions() - q_start)))
+
+    def _contacts(self, arm: str) -> list[str]:
+        return self.world.object_contacts(arm)
+
+    def _hand(self, arm: str, held: bool) -> HandState:
+        """The arm's hand as it is now: measured fingers, and the object if `held`."""
+        unit = self._unit(arm)
+        q = unit.gripper.positions()
+        if not held:
+            return HandState(q)
+        X_GO = invert_pose(unit.arm.palm_pose()) @ self.world.object.pose()
+        return HandState(q, self.obj.mesh, X_GO, self.obj.name)
+
+    def _positions(self) -> dict[str, np.ndarray]:
+        return {n: self._unit(n).arm.arm_positions() for n in (HANDER, RECEIVER)}
+
+    def _state(self, with_object: bool) -> WorldState:
+        """Both arms at their measured joints, and the object (the target) if asked."""
+        if not with_object:
+            return WorldState(self._positions())
+        return WorldState(self._positions(), self.obj.mesh, self.world.object.pose(), self.obj.name)
+
+    def _carrying(self, hands: dict[str, HandState]) -> MotionPlanner:
+        """A planner with these hands, slowed to the carry scales (an object is in a hand)."""
+        p, m = self.params, self.params.motion
+        params = replace(
+            m,
+            velocity_scale=m.velocity_scale * p.carry_velocity_scale,
+            acceleration_scale=m.acceleration_scale * p.carry_acceleration_scale,
+        )
+        return self.hands.with_hands(hands, params)
+
+    def _X_B(self, arm: str, X_W: np.ndarray) -> np.ndarray:
+        return invert_pose(self.scene.arm(arm).X_WB) @ X_W
+
+    def _palm_back(self, arm: str, distance: float) -> np.ndarray:
+        """X_BG of `arm`'s palm moved `distance` [m] back along its -z axis."""
+        X_WG = self._unit(arm).arm.palm_pose()
+        X_WG[:3, 3] -= distance * X_WG[:3, 2]
+        return self._X_B(arm, X_WG)
+
+    # ------------------------------------------------------------------ bookkeeping
+    def _begin(self, phase: Phase) -> PhaseRecord:
+        self.record = PhaseRecord(phase)
+        self.result.phases.append(self.record)
+        self.monitor.begin(phase.value)
+        self._t_wall = time.perf_counter()
+        self._t_sim = self.world.time
+        self.progress(phase.value, "started")
+        return self.record
+
+    def _end(self, success: bool, message: str) -> None:
+        r, s = self.record, self.monitor.current
+        r.success = success
+        r.message = message
+        r.wall_time = time.perf_counter() - self._t_wall
+        r.sim_time = self.world.time - self._t_sim
+        r.min_robot_distance = s.min_robot_distance
+        r.object_displacement = s.max_object_displacement
+        r.object_rotation = s.max_object_rotation
+        r.robot_contact_steps = s.robot_contact_steps
+        r.robot_contacts = list(s.robot_contact_links)
+        r.support_contact_steps = s.support_contact_steps
+        r.hand_contacts = {n: self._contacts(n) for n in (HANDER, RECEIVER)}
+        self.progress(r.phase.value, f"{'done' if success else 'FAILED'}: {message}")
+
+    def _finish(self, message: str) -> None:
+        """End the phase as a success, unless the arms touched at any step of it."""
+        self._check_robots(self._blocked_code(), self.record.phase.value.replace("_", " "))
+        self._end(True, message)
+
+    def _check_robots(self, code: HandoffFailure, what: str) -> None:
+        s = self.monitor.current
+        if s.robots_touched:
+            raise PhaseFailedError(
+                code,
+                f"the arms touched during the {what} ({', '.join(s.robot_contact_links[:3])}) "
+                f"at t = {s.first_robot_contact_time:.2f} s",
+                robot_contact_steps=s.robot_contact_steps,
+            )
+
+    def _check_support(self, code: HandoffFailure, what: str) -> None:
+        s = self.monitor.current
+        if s.support_touched:
+            raise PhaseFailedError(
+                code,
+                f"the object touched the {' and the '.join(s.support_contacts)} during the "
+                f"{what} at t = {s.first_support_contact_time:.2f} s",
+                support_contact_steps=s.support_contact_steps,
+            )
+
+    def _check_held(self, arm: str, code: HandoffFailure, what: str) -> None:
+        """PhaseFailedError(code) unless `arm` touches the object, which has not slid far."""
+        s = self.monitor.current
+        if not self._contacts(arm):
+            raise PhaseFailedError(code, f"the object left the {arm}'s hand during the {what}")
+        if s.max_object_displacement > self.params.drop_distance:
+            raise PhaseFailedError(
+                code,
+                f"the object slid {100 * s.max_object_displacement:.1f} cm in the {arm}'s "
+                f"hand during the {what}",
+                object_displacement=s.max_object_displacement,
+            )
+
+    # ------------------------------------------------------------------ the run
+    def run(self, plan: HandoffPlan | None = None) -> HandoffResult:
+        """Execute the handoff (planning it first unless `plan` is given).
+
+        `plan` must have been made for the object resting on the scene's table (grasps
+        in the object frame, ranked, with receivers). A failed handoff is a result
+        (`success` False, `failure`); HandoffError is raised only for bad input.
+        """
+        p, r = self.params, self.result
+        t0 = time.perf_counter()
+        self.world = SimWorld(self.scene, [HANDER, RECEIVER], p.sim)
+        try:
+            floor = create_floor(self.world.client)
+            body = self.world.set_object(self.obj)
+            r.object_mass = body.mass
+            r.finger_force = self._unit(HANDER).gripper.finger_force
+            self.monitor = StepMonitor(self.world, (HANDER, RECEIVER), floor)
+            self.monitor.begin("setup")
+            self._wait(p.settle_time)
+            self.X_WO_rest = self.world.object.pose()
+            if plan is None:
+                self.progress("plan", f"Algorithm 1 for {self.obj.name}, n_h = {p.n_hander}")
+                t_plan = time.perf_counter()
+                plan = plan_for_pose(self.scene, self.obj, self.X_WO_rest, p)
+                r.timing["plan"] = time.perf_counter() - t_plan
+            self.plan = plan
+            try:
+                for phase in (
+                    lambda: self._hander_grasp(plan),
+                    self._carry,
+                    self._receiver_grasp,
+                    self._release_retreat,
+                    self._place,
+                ):
+                    phase()
+            except PhaseFailedError as exc:
+                r.failure = exc.code
+                r.failed_phase = self.record.phase
+                r.message = exc.message
+                self.record.numbers.update(exc.numbers)
+                self._end(False, exc.message)
+            r.X_WO_final = self.world.object.pose()
+            r.final_position_error, r.final_rotation_error = pose_error(
+                r.X_WO_final, self.X_WO_target, self.checks.rotations
+            )
+            r.success = r.failure is HandoffFailure.NONE
+            r.sim_time = self.world.time
+        finally:
+            self.world.close()
+        for rec in r.phases:
+            r.timing[rec.phase.value] = rec.wall_time
+        r.timing["total"] = time.perf_counter() - t0
+        return r
+
+    # ------------------------------------------------------------------ 1. hander grasp
+    def _hander_grasp(self, plan: HandoffPlan) -> None:
+        p, r = self.params, self._begin(Phase.HANDER_GRASP)
+        ranked_grasps = plan.grasps[p.rank - 1 :]
+        t = time.perf_counter()
+        presentable = [g for g in ranked_grasps if self.checks.presentable(g)]
+        r.numbers["unpresentable_grasps"] = len(ranked_grasps) - len(presentable)
+        if not presentable:
+            raise PhaseFailedError(
+                HandoffFailure.NO_HANDER_MOTION,
+                f"none of the {len(ranked_grasps)} hander grasps from rank {p.rank} can present "
+                "the object at the handoff pose and retreat from it (no IK solution there)",
+            )
+        candidates = presentable
+        if p.lookahead:  # those the plan's receivers can take and place first
+            takes = [self.checks.receivable(g) for g in presentable]
+            candidates = [g for g, ok in zip(presentable, takes, strict=True) if ok]
+            candidates += [g for g, ok in zip(presentable, takes, strict=True) if not ok]
+            r.numbers["receivable_grasps"] = sum(takes)
+        chosen, attempts = None, []
+        for grasp in candidates:
+            chosen = self._plan_pick(grasp, attempts)
+            if chosen is not None:
+                break
+        r.numbers["planning_time"] = time.perf_counter() - t
+        r.numbers["attempts"] = len(attempts)
+        if chosen is None:
+            reasons = "; ".join(f"rank {rank}: {res.message}" for rank, res in attempts[:3])
+            raise PhaseFailedError(
+                HandoffFailure.NO_HANDER_MOTION,
+                f"no motion to any of the {len(candidates)} hander grasps: {reasons}",
+            )
+        grasp, q_approach, motion = chosen
+        self.grasp = grasp
+        self.result.hander_rank = r.numbers["rank"] = grasp.rank
+        q_shape = self.pre_shape[HANDER]
+        self._gripper(HANDER, q_approach)
+        self._execute(HANDER, motion.trajectory, "approach")
+        self._gripper(HANDER, q_shape)
+        self._gripper(HANDER)
+        if not self._contacts(HANDER):
+            raise PhaseFailedError(
+                HandoffFailure.HANDER_GRASP_FAILED,
+                "the hander's fingers stalled without touching the object",
+            )
+        self.monitor.hold(HANDER)
+        # straight up with the object attached; the table it leaves is no obstacle
+        X_WG_up = self._unit(HANDER).arm.palm_pose()
+        X_WG_up[2, 3] += p.lift_height
+        planner = self._carrying({HANDER: self._hand(HANDER, held=True)})
+        X_BU, state = self._X_B(HANDER, X_WG_up), self._state(with_object=False)
+        move = planner.plan_cartesian(HANDER, X_BU, state, segment="lift", ignore=("table",))
+        if move.code is RejectionCode.CARTESIAN_IK:  # e.g. near a wrist singularity: OMPL
+            move = planner.plan_to_pose(HANDER, X_BU, state)
+        if not move.success:
+            raise PhaseFailedError(HandoffFailure.NO_HANDER_MOTION, f"no lift: {move.message}")
+        self._execute(HANDER, move.trajectory, "lift")
+        self._wait(p.hold_time)
+        lifted = float(self.world.object.pose()[2, 3] - self.X_WO_rest[2, 3])
+        r.numbers["lift"] = lifted
+        if lifted < p.min_lift_fraction * p.lift_height or self.world.object_on_table():
+            raise PhaseFailedError(
+                HandoffFailure.HANDER_GRASP_FAILED,
+                f"the object was not lifted: it rose {100 * lifted:.1f} cm of "
+                f"{100 * p.lift_height:.0f} cm",
+            )
+        self._check_held(HANDER, HandoffFailure.HANDER_GRASP_FAILED, "lift")
+        self.monitor.airborne = True
+        self._finish(f"rank {grasp.rank} grasped and lifted {100 * lifted:.1f} cm")
+
+    def _plan_pick(
+        self, grasp: RankedGrasp, attempts: list
+    ) -> tuple[RankedGrasp, np.ndarray, MotionResult] | None:
+        """The hander's motion to one grasp on the table, fingers in the approach posture.
+
+        The approach posture is as open as the table and the object allow
+        (`sim.trial.approach_posture`) and the hand is planned in it; a pre-grasp or an
+        approach that collides (a low grasp near the table) is tried again from half,
+        then a quarter of `approach_distance`. Appends (rank, result) to `attempts`;
+        returns (grasp, approach posture, result) or None.
+        """
+        p = self.params
+        gripper = self.hands.grippers[HANDER]
+        q_shape = gripper.joint_positions(grasp.hander.amplitudes)
+        X_OG = grasp.hander.X_OG
+        X_OP = X_OG.copy()
+        X_OP[:3, 3] -= p.approach_distance * X_OG[:3, 2]
+        alphas = approach_posture(
+            gripper, self.obj, [X_OP, X_OG], q_shape, self.X_WO_rest, self.scene.table.top_height
+        )
+        q_approach = blend_posture(gripper, alphas, q_shape)
+        state = self._state(with_object=True)
+        state.finger_positions[HANDER] = q_approach
+        X_BO = self._X_B(HANDER, self.X_WO_rest)
+        for distance in p.approach_distance * np.array([1.0, 0.5, 0.25]):
+            ranked = self.motion.plan_ranked_grasps(
+                HANDER, X_BO, [X_OG], state, distance, [grasp.hander.q_arm]
+            )
+            result = ranked.attempts[0].result
+            if result.code not in CLOSER_PRE_GRASP:
+                break
+        attempts.append((grasp.rank, result))
+        if not result.success:
+            return None
+        self.pre_shape[HANDER] = q_shape
+        return grasp, q_approach, result
+
+    # ------------------------------------------------------------------ 2. carry
+    def _carry(self) -> None:
+        p, r = self.params, self._begin(Phase.CARRY)
+        hand = self._hand(HANDER, held=True)
+        X_WG_goal = self.scene.X_WO_handoff @ invert_pose(hand.X_GO)
+        t = time.perf_counter()
+        result = self._carrying({HANDER: hand}).plan_to_pose(
+            HANDER, self._X_B(HANDER, X_WG_goal), self._state(with_object=False)
+        )
+        r.numbers["planning_time"] = time.perf_counter() - t
+        if not result.success:
+            raise PhaseFailedError(
+                HandoffFailure.NO_HANDER_MOTION, f"no carry to the handoff pose: {result.message}"
+            )
+        self._execute(HANDER, result.trajectory, "carry")
+        self._wait(p.hold_time)
+        self._check_support(HandoffFailure.HANDER_GRASP_FAILED, "carry")
+        self._check_held(HANDER, HandoffFailure.HANDER_GRASP_FAILED, "carry")
+        self._check_robots(HandoffFailure.HANDER_GRASP_FAILED, "carry")
+        e_p, e_r = pose_error(self.world.object.pose(), self.scene.X_WO_handoff)
+        r.numbers["handoff_position_error"] = e_p
+        r.numbers["handoff_rotation_error"] = e_r
+        self._finish(f"object at the handoff pose within {100 * e_p:.1f} cm")
+
+    # ------------------------------------------------------------------ 3. receiver
+    def _receiver_grasp(self) -> None:
+        p, r = self.params, self._begin(Phase.RECEIVER_GRASP)
+        t = time.perf_counter()
+        # The object's pose is read from the simulator, in place of perception.
+        X_BO = self._X_B(RECEIVER, self.world.object.pose())
+        state = self._state(with_object=True)
+        hander = self._hand(HANDER, held=False)
+        rounds = p.receiver_rounds if p.replan_receivers else 1
+        chosen, attempts, later = None, [], []
+        n_candidates = n_placeable = 0
+        for round_ in range(rounds):
+            pairs = self._receiver_pairs(round_)
+            order, placeable, unreachable = self.checks.receiver_order(pairs, X_BO)
+            n_candidates += len(pairs)
+            n_placeable += placeable
+            attempts += [((round_, k), HandoffFailure.NONE, _NO_IK) for k in unreachable]
+            later += [(round_, k, pairs[k]) for k in order[placeable:]]
+            for k in order[:placeable]:
+                chosen = self._try_receiver(pairs[k], (round_, k), X_BO, state, hander, attempts)
+                if chosen is not None:
+                    break
+            if chosen is not None:
+                break
+        for round_, k, pair in later if chosen is None else ():
+            chosen = self._try_receiver(pair, (round_, k), X_BO, state, hander, attempts)
+            if chosen is not None:
+                break
+        r.numbers.update(
+            planning_time=time.perf_counter() - t,
+            receiver_candidates=n_candidates,
+            placeable_candidates=n_placeable,
+            attempts=len(attempts),
+        )
+        if chosen is None:
+            raise self._no_receiver(attempts)
+        pair, q_pre, res = chosen
+        (round_, i), _, _ = attempts[-1]
+        self.result.receiver_index = r.numbers["receiver_index"] = i
+        self.result.receiver_round = r.numbers["receiver_round"] = round_
+        r.numbers["receiver_q_r"] = pair.pair_quality
+        self.pre_shape[RECEIVER] = q_pre
+        self._gripper(RECEIVER, q_pre)
+        self._execute(RECEIVER, res.trajectory, "approach")
+        self._check_robots(HandoffFailure.RECEIVER_APPROACH_COLLISION, "receiver's approach")
+        self._gripper(RECEIVER)
+        self._wait(p.hold_time)
+        self._check_robots(HandoffFailure.RECEIVER_APPROACH_COLLISION, "receiver's closing")
+        self._check_support(HandoffFailure.OBJECT_DROPPED, "receiver's grasp")
+        if not self._contacts(RECEIVER):
+            raise PhaseFailedError(
+                HandoffFailure.RECEIVER_GRASP_FAILED,
+                "the receiver's fingers stalled without touching the object",
+            )
+        self._finish(
+            f"receiver grasp {i} (q_r {pair.pair_quality:.3f}) closed on "
+            f"{len(self._contacts(RECEIVER))} links",
+        )
+
+    def _try_receiver(
+        self,
+        pair: ReceiverPair,
+        label: tuple[int, int],
+        X_BO: np.ndarray,
+        state: WorldState,
+        hander: HandState,
+        attempts: list,
+    ) -> tuple[ReceiverPair, np.ndarray, MotionResult] | None:
+        """Plan the receiver to one grasp and check the pair's sweeps (module docstring).
+
+        Appends (label, failure code, result) to `attempts`; returns (pair, pre-shape,
+        result) when the grasp is usable, None otherwise.
+        """
+        p = self.params
+        g = pair.receiver
+        q_pre = self.hands.grippers[RECEIVER].joint_positions(g.amplitudes)
+        if p.receiver_avoids_hander:
+            planner = self.hands.with_hands({RECEIVER: HandState(q_pre), HANDER: hander})
+        else:  # blind: the hander arm is no obstacle, the physics judges the approach
+            planner = _without(self.hands.with_hands({RECEIVER: HandState(q_pre)}), HANDER)
+        try:
+            res = planner.plan_to_pose(RECEIVER, X_BO @ g.X_OG, state, p.approach_distance)
+        except HandoffError as exc:
+            res = MotionResult(False, RejectionCode.INVALID_GOAL, str(exc))
+        code = HandoffFailure.NONE
+        if res.success and p.receiver_avoids_hander:
+            positions = {HANDER: state.arm_positions[HANDER], RECEIVER: res.q_goal}
+            q_release = np.minimum(hander.q_fingers, self.pre_shape[HANDER])
+            closed = HandState(g.q_fingers)
+            closing = self.checks.sweep_conflict(
+                RECEIVER, q_pre, g.q_fingers, {HANDER: hander}, positions
+            )
+            opening = self.checks.sweep_conflict(
+                HANDER, hander.q_fingers, q_release, {RECEIVER: closed}, positions
+            )
+            retreat = self.checks.retreat_conflict(q_release, closed, positions, state.X_WO)
+            if closing:
+                code = HandoffFailure.RECEIVER_APPROACH_COLLISION
+                res = MotionResult(
+                    False, RejectionCode.COLLISION_WITH_HANDER, f"closing collides: {closing}"
+                )
+            elif opening or retreat:
+                code = HandoffFailure.HANDER_RETREAT_COLLISION
+                what = f"opening collides: {opening}" if opening else f"retreat: {retreat}"
+                res = MotionResult(
+                    False, RejectionCode.COLLISION_WITH_HANDER, f"the hander's {what}"
+                )
+        elif res.code in COLLISION_REASONS and p.receiver_avoids_hander:
+            # the hander in the way? the same request with the hander out of the scene
+            blind = _without(self.hands.with_hands({RECEIVER: HandState(q_pre)}), HANDER)
+            if blind.plan_to_pose(RECEIVER, X_BO @ g.X_OG, state, p.approach_distance).success:
+                code = HandoffFailure.RECEIVER_APPROACH_COLLISION
+        attempts.append((label, code, res))
+        return (pair, q_pre, res) if res.success else None
+
+    def _receiver_pairs(self, round_: int = 0) -> list[ReceiverPair]:
+        """The receiver grasps to try, best first: Algorithm 1 steps 4-5 re-run for the
+        hander grasp as it is held (palm pose X_OG and finger joints measured in the
+        simulator, K_r = `k_replan`, seed `seed + round_`), or the plan's receivers
+        (`replan_receivers` off)."""
+        p = self.params
+        if not p.replan_receivers:
+            return list(self.grasp.receivers)
+        hand = self._hand(HANDER, held=True)
+        held = replace(self.grasp.hander, X_OG=invert_pose(hand.X_GO), q_fingers=hand.q_fingers)
+        evaluation = ReceiverPlanner.from_scene(self.scene, RECEIVER).evaluate(
+            self.obj,
+            held,
+            self.hands.grippers[HANDER],
+            ReceiverParams(
+                n_iterations=p.n_receiver,
+                k=p.k_replan,
+                pool=2 * p.k_replan,
+                seed=p.seed + round_,
+                target_angle=self.scene.target_angle(),
+            ),
+        )
+        return evaluation.pairs
+
+    @staticmethod
+    def _no_receiver(attempts: list[tuple[int, HandoffFailure, MotionResult]]) -> PhaseFailedError:
+        """The failure when no receiver grasp is usable: the code of the best-ranked grasp
+        that has a motion but collides, else NO_RECEIVER_MOTION."""
+        collided = [code for _, code, _ in attempts if code is not HandoffFailure.NONE]
+        first = sorted(attempts, key=lambda a: a[1] is HandoffFailure.NONE)  # collisions first
+        text = "; ".join(f"grasp {k} of search {n}: {res.message}" for (n, k), _, res in first[:3])
+        if collided:
+            return PhaseFailedError(
+                collided[0],
+                f"no usable receiver grasp: {len(collided)} of the {len(attempts)} tried have a "
+                f"motion but collide with the hander's arm or hand: {text}",
+                attempts=len(attempts),
+            )
+        return PhaseFailedError(
+            HandoffFailure.NO_RECEIVER_MOTION,
+            f"no receiver motion to any of the {len(attempts)} receiver grasps: {text}",
+            attempts=len(attempts),
+        )
+
+    # ------------------------------------------------------------------ 4. release
+    def _release_retreat(self) -> None:
+        p, r = self.params, self._begin(Phase.RELEASE_RETREAT)
+        self.monitor.hold(RECEIVER)
+        # open to the pre-shape the hander approached with: clear of the object and no
+        # wider (a joint that stalled more open stays), so the fingers sweep least
+        q_release = np.minimum(self._unit(HANDER).gripper.positions(), self.pre_shape[HANDER])
+        r.numbers["release_opening"] = self._open_until_free(HANDER, q_release)
+        self._wait(p.hold_time)
+        self._check_robots(HandoffFailure.HANDER_RETREAT_COLLISION, "hander's release")
+        if self.monitor.current.support_touched or not self._contacts(RECEIVER):
+            raise PhaseFailedError(
+                HandoffFailure.RECEIVER_GRASP_FAILED,
+                "the receiver did not hold the object once the hander let go",
+            )
+        self._check_held(RECEIVER, HandoffFailure.RECEIVER_GRASP_FAILED, "hander's release")
+        hands = {HANDER: self._hand(HANDER, held=False), RECEIVER: self._hand(RECEIVER, held=False)}
+        X_BP, state = self._palm_back(HANDER, p.retreat_distance), self._state(with_object=True)
+        move = self.hands.with_hands(hands).plan_cartesian(HANDER, X_BP, state, segment="retreat")
+        if move.code is RejectionCode.CARTESIAN_IK:  # near a singularity: allow faster joints
+            m = self.motion.params
+            relaxed = replace(m, approach_max_joint_step=2 * m.approach_max_joint_step)
+            planner = self.hands.with_hands(hands, relaxed)
+            move = planner.plan_cartesian(HANDER, X_BP, state, segment="retreat")
+        if move.code is RejectionCode.CARTESIAN_IK:  # no straight line: any free path there
+            free = self.hands.with_hands(hands).plan_to_pose(HANDER, X_BP, state)
+            move = free if free.success else move
+        if move.success:
+            self._execute(HANDER, move.trajectory, "retreat")
+            self._check_robots(HandoffFailure.HANDER_RETREAT_COLLISION, "hander's retreat")
+        elif move.code is RejectionCode.CARTESIAN_IK:
+            self._receiver_withdraws(move.message)
+        else:
+            raise PhaseFailedError(
+                HandoffFailure.HANDER_RETREAT_COLLISION, f"no straight retreat: {move.message}"
+            )
+        r.numbers["receiver_withdrew"] = float(not move.success)
+        hands = {HANDER: self._hand(HANDER, held=False), RECEIVER: self._hand(RECEIVER, held=True)}
+        t = time.perf_counter()
+        home = self.hands.with_hands(hands).plan_to_joints(
+            HANDER, self.motion.arm(HANDER).home, self._state(with_object=False)
+        )
+        r.numbers["planning_time"] = time.perf_counter() - t
+        if not home.success:
+            raise PhaseFailedError(
+                HandoffFailure.NO_HANDER_MOTION, f"no path home for the hander: {home.message}"
+            )
+        self._execute(HANDER, home.trajectory, "home")
+        self._check_robots(HandoffFailure.HANDER_RETREAT_COLLISION, "hander's way home")
+        self._check_support(HandoffFailure.OBJECT_DROPPED, "hander's retreat")
+        self._check_held(RECEIVER, HandoffFailure.RECEIVER_GRASP_FAILED, "hander's retreat")
+        self._finish("hander released the object and went home")
+
+    def _receiver_withdraws(self, why: str) -> None:
+        """The hander has no straight retreat: the receiver takes the object away along its
+        own palm axis (the object attached, the open hander as obstacle)."""
+        hands = {HANDER: self._hand(HANDER, held=False), RECEIVER: self._hand(RECEIVER, held=True)}
+        move = self._carrying(hands).plan_cartesian(
+            RECEIVER,
+            self._palm_back(RECEIVER, self.params.retreat_distance),
+            self._state(with_object=False),
+            segment="withdraw",
+        )
+        if not move.success:
+            code = (
+                HandoffFailure.NO_HANDER_MOTION
+                if move.code is RejectionCode.CARTESIAN_IK
+                else HandoffFailure.HANDER_RETREAT_COLLISION
+            )
+            raise PhaseFailedError(
+                code,
+                f"no straight retreat for the hander ({why}), and the receiver cannot "
+                f"withdraw the object: {move.message}",
+            )
+        self._execute(RECEIVER, move.trajectory, "withdraw")
+        self._check_robots(HandoffFailure.HANDER_RETREAT_COLLISION, "receiver's withdrawal")
+
+    # ------------------------------------------------------------------ 5. place
+    def _release(self) -> Release:
+        """Where the receiver lets go, for its hand as it holds the object now."""
+        release = self.checks.release_height(
+            self._hand(RECEIVER, held=True), self.pre_shape[RECEIVER]
+        )
+        if release is None:
+            raise PhaseFailedError(
+                HandoffFailure.PLACE_FAILED,
+                f"the receiver's hand cannot release the object within "
+                f"{100 * self.params.max_release_height:.0f} cm of the final pose without "
+                "touching the table (its fingers are under the object)",
+            )
+        return release
+
+    def _place(self) -> None:
+        p, r = self.params, self._begin(Phase.PLACE)
+        release = self._release()
+        X_WO_above = release.X_WO_final.copy()
+        X_WO_above[2, 3] += release.height + p.release_clearance + p.place_height
+        hand = self._hand(RECEIVER, held=True)
+        t = time.perf_counter()
+        result = self._carrying({RECEIVER: hand}).plan_to_pose(
+            RECEIVER,
+            self._X_B(RECEIVER, X_WO_above @ invert_pose(hand.X_GO)),
+            self._state(with_object=False),
+            seeds=[release.q],
+        )
+        r.numbers["planning_time"] = time.perf_counter() - t
+        if not result.success:
+            raise PhaseFailedError(
+                HandoffFailure.NO_RECEIVER_MOTION,
+                f"no receiver motion above the final pose: {result.message}",
+            )
+        self._execute(RECEIVER, result.trajectory, "carry")
+        self._check_support(HandoffFailure.OBJECT_DROPPED, "receiver's carry")
+        self._check_held(RECEIVER, HandoffFailure.OBJECT_DROPPED, "receiver's carry")
+        self._check_robots(HandoffFailure.PLACE_FAILED, "receiver's carry")
+        # the object may have moved in the hand during the carry: release as it is held now
+        release = self._release()
+        r.numbers["release_height"] = release.height
+        self.result.X_WO_target = release.X_WO_final
+        hand = self._hand(RECEIVER, held=True)
+        X_WO_release = release.X_WO_final.copy()
+        X_WO_release[2, 3] += release.height + p.release_clearance
+        X_BG_release = self._X_B(RECEIVER, X_WO_release @ invert_pose(hand.X_GO))
+        planner = self._carrying({RECEIVER: hand})
+        state = self._state(with_object=False)
+        move = planner.plan_cartesian(RECEIVER, X_BG_release, state, segment="descent")
+        r.numbers["descent_straight"] = float(move.success)
+        if not move.success:  # no straight line down (IK branch, singularity): any free path
+            move = planner.plan_to_pose(RECEIVER, X_BG_release, state, seeds=[release.q])
+        if not move.success:
+            raise PhaseFailedError(
+                HandoffFailure.NO_RECEIVER_MOTION, f"no descent to the release: {move.message}"
+            )
+        # the descent is the placing: from here the object may touch the table, and the
+        # descent stops where it does (a guarded move)
+        self.monitor.airborne = False
+        self._execute(RECEIVER, move.trajectory, "descent", stop=self.monitor.support_contacts)
+        self._check_robots(HandoffFailure.PLACE_FAILED, "receiver's descent")
+        self.monitor.hold(None)
+        q_open = np.minimum(self._unit(RECEIVER).gripper.positions(), self.pre_shape[RECEIVER])
+        self._gripper(RECEIVER, q_open)
+        self._wait(p.hold_time)
+        move = self.hands.with_hands({RECEIVER: self._hand(RECEIVER, held=False)}).plan_cartesian(
+            RECEIVER,
+            self._palm_back(RECEIVER, p.retreat_distance),
+            self._state(with_object=True),
+            segment="withdraw",
+        )
+        if move.success:  # a hand that cannot withdraw stays open where it is
+            self._execute(RECEIVER, move.trajectory, "withdraw")
+        r.numbers["withdrawn"] = float(move.success)
+        self._wait(p.place_settle_time)
+        self._check_robots(HandoffFailure.PLACE_FAILED, "place")
+        e_p, e_r = pose_error(self.world.object.pose(), self.X_WO_target, self.checks.rotations)
+        r.numbers["position_error"] = e_p
+        r.numbers["rotation_error"] = e_r
+        if e_p > p.position_tolerance or e_r > p.rotation_tolerance:
+            raise PhaseFailedError(
+                HandoffFailure.PLACE_FAILED,
+                f"the object ended {100 * e_p:.1f} cm and {math.degrees(e_r):.1f} deg from the "
+                f"final pose (tolerances {100 * p.position_tolerance:.0f} cm, "
+                f"{math.degrees(p.rotation_tolerance):.0f} deg)",
+            )
+        self._finish(f"placed within {100 * e_p:.1f} cm and {math.degrees(e_r):.1f} deg")
+
+
+_NO_IK = MotionResult(False, RejectionCode.NO_IK, "no receiver IK solution for the palm pose")
+
+
+def _without(planner: MotionPlanner, arm: str) -> MotionPlanner:
+    """The same planner blind to `arm` (no obstacle for the others)."""
+    arms = {n: e for n, e in planner.arms.items() if n != arm}
+    return MotionPlanner(planner.scene, arms, planner.params)
+
+
+def run_handoff(
+    object_spec: str | GraspObject,
+    params: ExecutionParams | None = None,
+    plan: HandoffPlan | None = None,
+    progress: ProgressFn | None = None,
+) -> HandoffResult:
+    """Execute one handoff (see the module docstring); HandoffError only for bad input."""
+    return HandoffExecutive(object_spec, params, progress).run(plan)

@@ -1,0 +1,133 @@
+"""Tunables of an executed handoff (`ExecutionParams`), validated in one place."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from handoff_core.errors import PlanningError
+from handoff_core.motion.types import MotionParams
+from handoff_core.params import HanderParams, ReceiverParams
+from handoff_core.scene import DEFAULT_SCENE
+from handoff_core.sim.world import SimParams
+
+
+@dataclass(frozen=True)
+class ExecutionParams:
+    """Tunables of an executed handoff (m, s, rad).
+
+    Planning: n_hander, k_hander, n_receiver, k_receiver, seed, workers (Algorithm 1,
+    the thesis' 70,000 and 6 by default); rank: the first hander rank tried (then down
+    the ranking); lookahead: try first the hander grasps one of whose planned receivers
+    could take the object at the handoff pose and set it down; replan_receivers: re-run the
+    receiver search (n_receiver iterations, the best k_replan grasps) for the hander
+    grasp as it is held, measured in the simulator, instead of using the plan's
+    receivers, which were made for the planned hander grasp; up to receiver_rounds
+    searches (seeds seed, seed + 1, ...) until one gives a grasp the receiver can
+    execute and place.
+
+    Motion: approach_distance (both arms' pre-grasp back-off along the palm axis),
+    lift_height, retreat_distance (the hander's straight retreat, or the receiver's
+    withdrawal when the hander has no straight retreat), place_height (pre-place above
+    the final pose), release_height / max_release_height (lowest and highest height of
+    the object above its final pose when the receiver opens; the lowest at which the
+    receiver's hand, opening, clears the table by release_clearance is used, and a grasp
+    whose fingers reach further under the object cannot place),
+    carry_velocity_scale / carry_acceleration_scale (fractions of the joint limits for
+    every motion with the object in a hand: friction alone holds it, so it is moved
+    gently), sweep_samples / sweep_padding (finger postures checked along a closing or
+    opening sweep, and the distance they keep from the other arm),
+    motion (every other motion setting).
+
+    Checks: min_lift_fraction (of lift_height the object must rise), position_tolerance /
+    rotation_tolerance (final pose, thesis-independent: 2 cm, 15 deg), drop_distance
+    (displacement of the object in the holding hand that counts as lost),
+    blocked_tolerance [rad] (final tracking error of a motion that counts as blocked).
+
+    Timing: settle_time (object at rest before planning), hold_time (after each grasp
+    and release), place_settle_time (after the place), free_time (an opening hand stops
+    once it has not touched the object for this long).
+
+    receiver_avoids_hander: plan the receiver with the hander arm as an obstacle and
+    check the pair's sweeps (False only to study blind receivers: the physics alone then
+    judges the approach). sim: physics.
+    """
+
+    seed: int = 0
+    n_hander: int = HanderParams().n_iterations
+    k_hander: int = HanderParams().k
+    n_receiver: int = ReceiverParams().n_iterations
+    k_receiver: int = ReceiverParams().k
+    workers: int = 2
+    rank: int = 1
+    lookahead: bool = True
+    replan_receivers: bool = True
+    k_replan: int = 24
+    receiver_rounds: int = 3
+    scene: str = DEFAULT_SCENE
+    approach_distance: float = 0.08
+    lift_height: float = 0.10
+    retreat_distance: float = 0.08
+    place_height: float = 0.06
+    release_height: float = 0.005
+    max_release_height: float = 0.01
+    release_clearance: float = 0.003
+    carry_velocity_scale: float = 0.5
+    carry_acceleration_scale: float = 0.25
+    sweep_samples: int = 7
+    sweep_padding: float = 0.01
+    min_lift_fraction: float = 0.5
+    position_tolerance: float = 0.02
+    rotation_tolerance: float = math.radians(15.0)
+    drop_distance: float = 0.05
+    blocked_tolerance: float = 0.05
+    settle_time: float = 0.5
+    free_time: float = 0.05
+    hold_time: float = 0.5
+    place_settle_time: float = 1.0
+    receiver_avoids_hander: bool = True
+    motion: MotionParams = field(default_factory=MotionParams)
+    sim: SimParams = field(default_factory=SimParams)
+
+    def validate(self) -> None:
+        """PlanningError naming the first parameter out of range."""
+        positive = (
+            "approach_distance",
+            "lift_height",
+            "retreat_distance",
+            "place_height",
+            "position_tolerance",
+            "rotation_tolerance",
+            "drop_distance",
+            "blocked_tolerance",
+        )
+        non_negative = (
+            "release_height",
+            "release_clearance",
+            "sweep_padding",
+            "settle_time",
+            "free_time",
+            "hold_time",
+            "place_settle_time",
+        )
+        fractions = ("carry_velocity_scale", "carry_acceleration_scale", "min_lift_fraction")
+        bad = [n for n in positive if not getattr(self, n) > 0]
+        bad += [n for n in non_negative if not getattr(self, n) >= 0]
+        bad += [n for n in fractions if not 0 < getattr(self, n) <= 1]
+        if self.max_release_height < self.release_height:
+            bad.append("max_release_height (below release_height)")
+        for name, low in (
+            ("rank", 1),
+            ("workers", 1),
+            ("sweep_samples", 2),
+            ("receiver_rounds", 1),
+        ):
+            if getattr(self, name) < low:
+                bad.append(f"{name} (< {low})")
+        for name in ("n_hander", "k_hander", "n_receiver", "k_receiver", "k_replan"):
+            if getattr(self, name) < 1:
+                bad.append(f"{name} (< 1)")
+        if bad:
+            raise PlanningError(f"execution parameters out of range: {', '.join(bad)}")
+        self.motion.validate()
+        self.sim.validate()

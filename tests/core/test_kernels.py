@@ -1,0 +1,154 @@
+"""The compiled kernels (handoff_core.kernels) against the numpy reference.
+
+Speed never changes results unseen: on fixed states and seeds both backends give the
+same costs, the same collision verdicts and the same ranked hander grasps; a mesh's
+voxel field agrees with the exact query within its voxel size.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from handoff_core.cost_models import HanderCostModel, ReceiverCostModel
+from handoff_core.errors import PlanningError
+from handoff_core.grasp_state import GraspStateSpace
+from handoff_core.hander_planner import HanderPlanner
+from handoff_core.heuristics import HeuristicWeights
+from handoff_core.objects import KNOWN_OBJECT_IDS, load_object, object_from_mesh
+from handoff_core.obstacles import HanderObstacle
+from handoff_core.params import HanderParams
+from handoff_core.scene import DEFAULT_SCENE, load_scene
+from handoff_core.transforms import invert_pose
+
+
+@pytest.fixture(scope="module")
+def scene_planner():
+    scene = load_scene(DEFAULT_SCENE)
+    return scene, HanderPlanner.from_scene(scene, "hander")
+
+
+def _pose(scene, obj):
+    return invert_pose(scene.arm("hander").X_WB) @ scene.object_pose_on_table(obj.vertices)
+
+
+def _models(scene, planner, obj, weights=None):
+    weights = weights or HeuristicWeights()
+    X_BO = _pose(scene, obj)
+    table = scene.table.top_plane_in(scene.arm("hander").X_WB @ X_BO)
+    space = GraspStateSpace.for_grasp(obj, planner.gripper)
+    return space, {
+        b: HanderCostModel(obj, planner.gripper, space, weights, 8, table, backend=b)
+        for b in ("numpy", "compiled")
+    }
+
+
+@pytest.mark.parametrize("name", KNOWN_OBJECT_IDS)
+def test_compiled_costs_and_collisions_equal_the_reference(scene_planner, name):
+    scene, planner = scene_planner
+    obj = load_object(name)
+    space, models = _models(scene, planner, obj)
+    s = space.random(600, np.random.default_rng(7))
+    ref, fast = models["numpy"], models["compiled"]
+    np.testing.assert_allclose(fast(s), ref(s), rtol=1e-12, atol=1e-12)
+    feasible = ref.feasible(s)
+    assert 0 < feasible.sum() < len(s)  # both verdicts occur
+    np.testing.assert_array_equal(fast.feasible(s), feasible)
+    X_OG, _, q = ref.grasps(s[:50])
+    np.testing.assert_allclose(fast.grasps(s[:50])[0], X_OG, atol=1e-15)
+    np.testing.assert_allclose(fast.grasps(s[:50])[2], q, atol=1e-15)
+
+
+def test_compiled_costs_without_the_optional_terms(scene_planner):
+    scene, planner = scene_planner
+    obj = load_object("small_cylinder")
+    weights = HeuristicWeights(k_c=0.0, k_o=0.0)
+    space, models = _models(scene, planner, obj, weights)
+    s = space.random(200, np.random.default_rng(1))
+    np.testing.assert_allclose(models["compiled"](s), models["numpy"](s), rtol=1e-12)
+
+
+def test_compiled_receiver_costs_equal_the_reference(scene_planner):
+    _, planner = scene_planner
+    obj = load_object("cube")
+    gripper = planner.gripper
+    space = GraspStateSpace.for_grasp(obj, gripper)
+    X_OGh, _ = space.to_grasps(np.array([[0.0, 0.9, 0.0, -0.5, 0.0, 0.0, 0.2, 0.2]]))
+    hander = HanderObstacle(gripper, X_OGh[0], gripper.q_open)
+    models = {
+        b: ReceiverCostModel(
+            obj,
+            gripper,
+            space,
+            hander,
+            weights=HeuristicWeights(),
+            vertex_k=8,
+            target_angle=np.pi,
+            clearance=0.005,
+            backend=b,
+        )
+        for b in ("numpy", "compiled")
+    }
+    s = space.random(400, np.random.default_rng(3))
+    np.testing.assert_allclose(models["compiled"](s), models["numpy"](s), rtol=1e-12)
+    feasible = models["numpy"].feasible(s)
+    assert 0 < feasible.sum() < len(s)
+    np.testing.assert_array_equal(models["compiled"].feasible(s), feasible)
+
+
+@pytest.mark.parametrize("name", ["small_box", "sphere"])
+def test_same_seed_same_plan_on_both_backends(scene_planner, name):
+    scene, planner = scene_planner
+    obj = load_object(name)
+    plans = {
+        b: planner.plan(
+            obj, _pose(scene, obj), HanderParams(n_iterations=6000, k=3, seed=0, backend=b)
+        )
+        for b in ("numpy", "compiled")
+    }
+    ref, fast = plans["numpy"], plans["compiled"]
+    assert fast.stats["best_cost"] == pytest.approx(ref.stats["best_cost"], rel=1e-6)
+    assert len(fast.grasps) == len(ref.grasps) > 0
+    for a, b in zip(fast.grasps[:3], ref.grasps[:3], strict=True):
+        assert a.hander.cost == pytest.approx(b.hander.cost, rel=1e-6)
+        np.testing.assert_allclose(a.hander.X_OG, b.hander.X_OG, atol=1e-9)
+
+
+def test_unknown_backend_is_refused():
+    with pytest.raises(PlanningError, match="backend"):
+        HanderParams(backend="cuda").validate()
+
+
+def test_primitives_fast_query_is_exact():
+    rng = np.random.default_rng(0)
+    for name in KNOWN_OBJECT_IDS:
+        obj = load_object(name)
+        q = rng.uniform(-0.15, 0.15, (3000, 3))
+        exact, fast = obj.closest_points(q), obj.fast_closest_points(q)
+        np.testing.assert_allclose(fast.distances, exact.distances, atol=1e-15)
+        np.testing.assert_allclose(fast.normals, exact.normals, atol=1e-15)
+        np.testing.assert_allclose(fast.points, exact.points, atol=1e-15)
+
+
+def test_mesh_voxel_field_agrees_with_the_exact_query_within_a_voxel():
+    mesh = trimesh.creation.icosphere(subdivisions=3, radius=0.05)  # 1,280 faces
+    mesh.vertices *= [1.0, 0.8, 0.6]  # an ellipsoid: no analytic shortcut
+    obj = object_from_mesh(mesh.vertices, mesh.faces, "ellipsoid")
+    shape = obj.kernel_shape
+    cell = shape.prm[3]
+    lo = shape.prm[:3]
+    hi = lo + cell * (shape.prm[4:7] - 1)
+    q = np.random.default_rng(2).uniform(lo, hi, (5000, 3))
+    exact, fast = obj.closest_points(q), obj.fast_closest_points(q)
+    err = np.abs(fast.distances - exact.distances)
+    assert err.max() < cell
+    inside = exact.distances < -cell
+    assert inside.any() and np.all(fast.distances[inside] < 0)  # deep points stay inside
+    near = np.abs(exact.distances) < 0.01
+    cos = np.sum(fast.normals[near] * exact.normals[near], axis=1)
+    assert np.percentile(cos, 95) > np.cos(np.radians(10))
+    # the grid's nodes are exact
+    node = lo + cell * np.array([3, 5, 7])
+    d_node = obj.fast_closest_points(node[None]).distances[0]
+    assert d_node == pytest.approx(obj.closest_points(node[None]).distances[0], abs=1e-12)
