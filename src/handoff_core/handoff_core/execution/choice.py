@@ -132,7 +132,11 @@ class GraspChecks:
         return False
 
     def release_height(
-        self, hand: HandState, q_release: np.ndarray, seed: int = 0
+        self,
+        hand: HandState,
+        q_release: np.ndarray,
+        seed: int = 0,
+        targets: list[np.ndarray] | None = None,
     ) -> Release | None:
         """The lowest release of the receiver's hand above the final pose, or None.
 
@@ -144,6 +148,7 @@ class GraspChecks:
         and the hander at home while the fingers open from hand.q_fingers to
         min(hand.q_fingers, q_release) (no joint closes further), is the release. None
         when no height up to the highest allows it (the fingers are under the object).
+        targets: the final poses to consider (default: all the equivalent ones).
         """
         p = self.params
         kin = self.motion.arm(self.receiver).kinematics
@@ -159,7 +164,7 @@ class GraspChecks:
         X_OG = invert_pose(hand.X_GO)
         rng = np.random.default_rng(seed)
         for h in np.arange(p.release_height, p.max_release_height + 1e-9, RELEASE_STEP):
-            for X_WO_final in self.targets:
+            for X_WO_final in self.targets if targets is None else targets:
                 X_WO = X_WO_final.copy()
                 X_WO[2, 3] += h + p.release_clearance
                 ik = kin.ik(self._X_B(self.receiver, X_WO @ X_OG), restarts=4, rng=rng)

@@ -782,10 +782,13 @@ class HandoffExecutive:
         self._check_robots(HandoffFailure.HANDER_RETREAT_COLLISION, "receiver's withdrawal")
 
     # ------------------------------------------------------------------ 5. place
-    def _release(self) -> Release:
-        """Where the receiver lets go, for its hand as it holds the object now."""
+    def _release(self, X_WO_final: np.ndarray | None = None) -> Release:
+        """Where the receiver lets go, for its hand as it holds the object now (at the
+        final pose X_WO_final, default: any pose equivalent to the scene's)."""
         release = self.checks.release_height(
-            self._hand(RECEIVER, held=True), self.pre_shape[RECEIVER]
+            self._hand(RECEIVER, held=True),
+            self.pre_shape[RECEIVER],
+            targets=None if X_WO_final is None else [X_WO_final],
         )
         if release is None:
             raise PhaseFailedError(
@@ -820,7 +823,7 @@ class HandoffExecutive:
         self._check_held(RECEIVER, HandoffFailure.OBJECT_DROPPED, "receiver's carry")
         self._check_robots(HandoffFailure.PLACE_FAILED, "receiver's carry")
         # the object may have moved in the hand during the carry: release as it is held now
-        release = self._release()
+        release = self._release(release.X_WO_final)
         r.numbers["release_height"] = release.height
         self.result.X_WO_target = release.X_WO_final
         hand = self._hand(RECEIVER, held=True)
