@@ -485,6 +485,22 @@ def surface_points(X, q, cols, indptr, rows, vals):
 
 
 @njit(cache=True)
+def _inside(x, y, z, r2, center, half, kind, prm, table, margin):
+    """Whether p_O = (x, y, z) lies deeper than `margin` [m] inside the object: never
+    outside the bounding sphere (radius^2 `r2`) or box (`center`, `half`), else by the
+    exact signed distance of `closest`."""
+    if x * x + y * y + z * z >= r2:
+        return False
+    if (
+        abs(x - center[0]) >= half[0]
+        or abs(y - center[1]) >= half[1]
+        or abs(z - center[2]) >= half[2]
+    ):
+        return False
+    return closest(kind, prm, table, x, y, z)[6] < -margin
+
+
+@njit(cache=True)
 def mark_inside(p_O, bad, kind, prm, table, radius, center, half, margin):
     """Set bad[b] where a sample of `p_O (B, ns, 3)` is deeper than `margin` in the object.
 
@@ -497,15 +513,7 @@ def mark_inside(p_O, bad, kind, prm, table, radius, center, half, margin):
             continue
         for i in range(p_O.shape[1]):
             x, y, z = p_O[b, i, 0], p_O[b, i, 1], p_O[b, i, 2]
-            if x * x + y * y + z * z >= r2:
-                continue
-            if (
-                abs(x - center[0]) >= half[0]
-                or abs(y - center[1]) >= half[1]
-                or abs(z - center[2]) >= half[2]
-            ):
-                continue
-            if closest(kind, prm, table, x, y, z)[6] < -margin:
+            if _inside(x, y, z, r2, center, half, kind, prm, table, margin):
                 bad[b] = True
                 break
 
@@ -540,15 +548,7 @@ def collisions(
             if has_table and x * n_table[0] + y * n_table[1] + z * n_table[2] < h_table:
                 bad[b] = True
                 break
-            if x * x + y * y + z * z >= r2:
-                continue
-            if (
-                abs(x - center[0]) >= half[0]
-                or abs(y - center[1]) >= half[1]
-                or abs(z - center[2]) >= half[2]
-            ):
-                continue
-            if closest(kind, prm, table, x, y, z)[6] < -margin:
+            if _inside(x, y, z, r2, center, half, kind, prm, table, margin):
                 bad[b] = True
                 break
     return bad

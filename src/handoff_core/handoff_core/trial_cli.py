@@ -35,6 +35,15 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     )
     p.add_argument("--scene", default=DEFAULT_SCENE, help="scene file (config-relative)")
     p.add_argument("--arm", default=defaults.arm, help="scene arm of the hander")
+    add_sim_arguments(p, sim)
+    p.add_argument("--mu-table", type=float, default=sim.mu_table, help="table-object friction")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_trial)
+    return p
+
+
+def add_sim_arguments(p: argparse.ArgumentParser, sim: SimParams) -> None:
+    """The simulator options every PyBullet command takes: finger force, density, GUI."""
     p.add_argument(
         "--finger-force",
         type=float,
@@ -42,11 +51,7 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
         help="per-finger force limit [N] (default: the gripper's rated grip force / fingers)",
     )
     p.add_argument("--density", type=float, default=sim.density, help="object density [kg/m^3]")
-    p.add_argument("--mu-table", type=float, default=sim.mu_table, help="table-object friction")
     p.add_argument("--gui", action="store_true", help="show the PyBullet GUI")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(func=cmd_trial)
-    return p
 
 
 def trial_params(args: argparse.Namespace) -> TrialParams:

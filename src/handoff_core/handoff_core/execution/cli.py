@@ -27,6 +27,7 @@ from handoff_core.execution.params import ExecutionParams
 from handoff_core.execution.records import HandoffResult
 from handoff_core.scene import DEFAULT_SCENE
 from handoff_core.sim.world import SimParams
+from handoff_core.trial_cli import add_sim_arguments
 
 
 @contextlib.contextmanager
@@ -64,14 +65,7 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
         help="try the plan's receiver grasps instead of searching them again for the "
         "hander grasp as it is held",
     )
-    p.add_argument(
-        "--finger-force",
-        type=float,
-        default=None,
-        help="per-finger force limit [N] (default: the gripper's rated grip force / fingers)",
-    )
-    p.add_argument("--density", type=float, default=sim.density, help="object density [kg/m^3]")
-    p.add_argument("--gui", action="store_true", help="show the PyBullet GUI")
+    add_sim_arguments(p, sim)
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(func=cmd_execute)
