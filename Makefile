@@ -6,11 +6,11 @@ PYTHON ?= python3
 VENV := .venv
 STAMPS := .stamps
 PACKAGES := handoff_msgs src/handoff_core handoff_ros hander_grasp_planner receiver_grasp_planner \
-            arm_motion_planner jaco_sim_driver handoff_bringup
+            arm_motion_planner jaco_sim_driver handoff_executive handoff_bringup
 SOURCES := $(shell find $(PACKAGES) config -type f -not -path '*/__pycache__/*' 2>/dev/null)
 ENV := . scripts/env.sh &&
 
-.PHONY: setup build test soak demo bench lint format clean
+.PHONY: setup build test soak demo bench evaluate lint format clean
 setup: $(STAMPS)/build
 
 $(STAMPS)/venv: requirements.txt scripts/venv_hook.sh
@@ -41,10 +41,20 @@ soak: setup
 	  tests/nodes/test_hostile_load.py -q -p no:cacheprovider
 
 demo: setup
-	$(ENV) ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST python -m handoff_bringup.demo
+	$(ENV) ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST python -m handoff_bringup.handoff_demo
 
 bench: setup
 	$(ENV) python -m benchmarks
+
+# The full protocol of thesis Chapter 5 (6 objects x ranks 1-6 x seeds 1-3, thesis and
+# baseline: 216 executed handoffs); results in $(EVAL_OUT)/ (a stopped run resumes),
+# report rewritten to docs/evaluation.md and docs/figures/, its trials copied to
+# docs/evaluation/ (`handoff report --results docs/evaluation --docs docs` redoes it).
+EVAL_OUT ?= evaluation
+evaluate: setup
+	$(ENV) python -m handoff_core.cli evaluate --seeds 1,2,3 --ranks 1-6 \
+	  --methods thesis,baseline --workers 2 --out $(EVAL_OUT) --docs docs --verbose
+	mkdir -p docs/evaluation && cp $(EVAL_OUT)/results.jsonl $(EVAL_OUT)/runs.jsonl docs/evaluation/
 
 lint: $(STAMPS)/venv
 	$(VENV)/bin/ruff check . && $(VENV)/bin/ruff format --check .

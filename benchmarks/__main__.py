@@ -7,7 +7,17 @@ import importlib
 import sys
 import time
 
-SECTIONS = ("startup", "hander", "receiver", "motion", "trial", "handoff")
+SECTIONS = (
+    "startup",
+    "hander",
+    "receiver",
+    "motion",
+    "trial",
+    "driver",
+    "handoff",
+    "replan",
+    "mesh",
+)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -24,3 +24,5 @@
     ik_attempts: 8                  # IK calls to find them
     seed: 0                         # IK restarts; OMPL's global seed (first plan only)
     use_scene_object: true          # avoid the scene's object at rest until ranked grasps name one
+    follow_ranked_grasps: true      # plan + publish the first feasible ranked grasp (the bring-up
+                                    # sets false when handoff_executive drives the arms)

@@ -15,3 +15,6 @@
     mu_table: 0.5                 # table-object friction (ESTIMATE)
     finger_force: 0.0             # N per finger; 0 = rated grip force / 3 (gripper yaml)
     gripper_timeout: 4.0          # s, longest closing before the command fails
+    object_pose_rate: 50.0        # Hz, /handoff/object_pose (at least 30)
+    task_timeout: 60.0            # s, longest service wait beyond 3x its simulated duration
+    lockstep: false               # true: physics only while a command runs (as handoff execute)

@@ -14,6 +14,7 @@
   <exec_depend>hander_grasp_planner</exec_depend>
   <exec_depend>receiver_grasp_planner</exec_depend>
   <exec_depend>arm_motion_planner</exec_depend>
+  <exec_depend>handoff_executive</exec_depend>
   <exec_depend>jaco_sim_driver</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

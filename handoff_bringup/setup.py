@@ -19,6 +19,7 @@ setup(
         "console_scripts": [
             "bringup = handoff_bringup.bringup:main",
             "demo = handoff_bringup.demo:console",
+            "handoff_demo = handoff_bringup.handoff_demo:console",
             "recorder = handoff_bringup.recorder:main",
             "replay = handoff_bringup.replay:main",
         ]

@@ -7,6 +7,7 @@ find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 find_package(shape_msgs REQUIRED)
 find_package(trajectory_msgs REQUIRED)
+find_package(action_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ObjectDescription.msg"
@@ -19,12 +20,21 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/RejectionCode.msg"
   "msg/GraspAttempt.msg"
   "msg/GraspAttempts.msg"
+  "msg/HandoffFailure.msg"
+  "msg/HandoffPhase.msg"
+  "msg/ArmSnapshot.msg"
+  "msg/PhaseStats.msg"
+  "msg/ContactEvent.msg"
+  "msg/HandState.msg"
   "srv/PlanHandoff.srv"
   "srv/EvaluateReceiverGrasps.srv"
   "srv/PlanArmTrajectory.srv"
   "srv/GripperCommand.srv"
   "srv/ResetScene.srv"
-  DEPENDENCIES std_msgs geometry_msgs shape_msgs trajectory_msgs
+  "srv/ExecuteTrajectory.srv"
+  "srv/SimMonitor.srv"
+  "action/ExecuteHandoff.action"
+  DEPENDENCIES std_msgs geometry_msgs shape_msgs trajectory_msgs action_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

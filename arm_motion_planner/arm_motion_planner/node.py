@@ -9,9 +9,19 @@ under a namespace (``--ros-args -r __ns:=/<ns>``) they are /<ns>/...
   straight palm line from the measured configuration to X_BG at most `max_palm_speed`
   (a lift, a retreat: `MotionPlanner.plan_cartesian`); `holding_object` leaves the
   object out of the arm's obstacles (it is in the hand); `execute` publishes the result.
-  A failure answers its `rejection_code` (handoff_msgs/RejectionCode) and a text.
-  `planning_seconds` is the wall time of the whole request (IK, OMPL, timing, checks).
-  GOAL_JOINTS and GOAL_CARTESIAN ignore approach_distance.
+  A failure answers its `rejection_code` (handoff_msgs/RejectionCode) and a text; a
+  malformed request INVALID_GOAL and the reason. `planning_seconds` is the wall time of
+  the whole request (IK, OMPL, timing, checks). GOAL_JOINTS and GOAL_CARTESIAN ignore
+  approach_distance.
+  The executive's fields (`handoff_executive.motion_port`): `start` arms planned from
+  the given joints and fingers instead of the measured ones, `object_mode` (the node's
+  object, none, or `object` at its pose, read under the node's mesh policy), `hands`
+  re-modelled (fingers locked, the object held at X_GO), IK `seed_positions`, the
+  segment name and `ignore`d obstacle kinds of a straight palm motion, arms it is
+  `blind_to`, and factors on the velocity, acceleration and joint-step limits. Every
+  request becomes the `handoff_core.execution.ports.MotionRequest` that the executive
+  plans in process (`handoff_ros.motion_conversions`) and is planned by the same
+  `LocalMotion`, so both plan the same motion.
 - subscription /handoff/ranked_grasps (handoff_msgs/msg/RankedGrasps, transient local):
   the grasps are tried in rank order with the `approach_distance` parameter; the first
   feasible plan is published; every attempt, with the code of each failure, is
@@ -25,7 +35,9 @@ under a namespace (``--ros-args -r __ns:=/<ns>``) they are /<ns>/...
 
 Obstacles: the scene's table, the other arm, and the object: the one of the last ranked
 grasps message, else (parameter use_scene_object) the scene's object resting on the
-table. The node only converts messages and parameters; handoff_core.motion plans.
+table. Mesh files and inline meshes are read as the node's mesh policy allows
+(`mesh_roots`, `max_mesh_*`: `handoff_core.mesh_policy`). The node only converts
+messages and parameters; handoff_core.motion plans.
 """
 
 from __future__ import annotations
@@ -36,19 +48,36 @@ import time
 import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from handoff_core.errors import HandoffError, PlanningError
-from handoff_core.motion import JointPlannerParams, MotionParams, MotionPlanner, WorldState
-from handoff_core.objects import load_object
+from handoff_core.errors import HandoffError
+from handoff_core.execution.attached import HandModels
+from handoff_core.execution.ports import LocalMotion, MotionRequest
+from handoff_core.mesh_policy import MeshPolicy
+from handoff_core.motion import (
+    JointPlannerParams,
+    MotionParams,
+    MotionPlanner,
+    MotionResult,
+    WorldState,
+)
+from handoff_core.objects import GraspObject, load_object
+from handoff_core.results import RejectionCode
 from handoff_core.scene import load_scene
 from handoff_msgs.msg import GraspAttempt as GraspAttemptMsg
-from handoff_msgs.msg import GraspAttempts, RankedGrasps
+from handoff_msgs.msg import GraspAttempts, ObjectDescription, RankedGrasps
 from handoff_msgs.srv import PlanArmTrajectory
 from handoff_ros import conversions as ros_conversions
-from handoff_ros import graph
-from handoff_ros.parameters import ParameterSpec, declare, values
+from handoff_ros import graph, motion_conversions
+from handoff_ros.parameters import (
+    ParameterSpec,
+    declare,
+    mesh_policy_from,
+    mesh_policy_specs,
+    values,
+)
 from handoff_ros.runtime import introspect, refuse, spin_node
 
 PARAMETERS = [
@@ -104,6 +133,13 @@ PARAMETERS = [
         True,
         "Avoid the scene's object at rest on the table until ranked grasps name one.",
     ),
+    ParameterSpec(
+        "follow_ranked_grasps",
+        True,
+        "Plan the first feasible of each /handoff/ranked_grasps and publish it for execution "
+        "(false when an executive drives the arms: handoff_executive).",
+    ),
+    *mesh_policy_specs(),
 ]
 
 
@@ -144,6 +180,8 @@ class ArmMotionPlannerNode(Node):
         p = values(self, PARAMETERS)
         self._scene = load_scene(p["scene"])
         self._planner = MotionPlanner.from_scene(self._scene, motion_params(p))
+        self._motion = LocalMotion(HandModels(self._planner))
+        self._object_cache: tuple[tuple, GraspObject] | None = None
         self._plan_lock = threading.Lock()
         self._state_lock = threading.Lock()
         self._positions: dict[str, np.ndarray] = {}
@@ -202,16 +240,36 @@ class ArmMotionPlannerNode(Node):
             if q_fingers is not None:
                 self._fingers[arm] = q_fingers
 
-    def _world(self, holding_object: bool = False) -> WorldState:
-        """Measured joints (home until measured) and the object, unless it is in the hand."""
+    def _world(self) -> WorldState:
+        """Measured joints (home until measured), fingers and the node's object."""
         with self._state_lock:
             positions = {n: a.home.copy() for n, a in self._planner.arms.items()}
             positions.update({n: q.copy() for n, q in self._positions.items()})
             fingers = {n: q.copy() for n, q in self._fingers.items()}
             obj = self._object
-        if obj is None or holding_object:
+        if obj is None:
             return WorldState(positions, finger_positions=fingers)
         return WorldState(positions, obj[0], obj[1], obj[2], fingers)
+
+    def _mesh_policy(self) -> MeshPolicy:
+        return mesh_policy_from(values(self, PARAMETERS))
+
+    def _resolve_object(self, msg: ObjectDescription) -> GraspObject:
+        """The object a request gives, under the mesh policy; the last one is kept, so an
+        executive sending the same object with every motion has it loaded once."""
+        policy = self._mesh_policy()
+        key: tuple = (policy, msg.source, msg.id, msg.mesh_scale)
+        if msg.source == ObjectDescription.SOURCE_MESH_FILE:
+            real = policy.resolve(msg.mesh_path)
+            info = real.stat()
+            key += (str(real), info.st_mtime_ns, info.st_size)
+        elif msg.source == ObjectDescription.SOURCE_INLINE_MESH:
+            key += (serialize_message(msg.mesh),)
+        if self._object_cache is not None and self._object_cache[0] == key:
+            return self._object_cache[1]
+        obj = ros_conversions.object_from_msg(msg, policy)
+        self._object_cache = (key, obj)
+        return obj
 
     def _configure(self) -> None:
         """Apply the current parameter values (they may have been set since the last plan)."""
@@ -232,45 +290,47 @@ class ArmMotionPlannerNode(Node):
     ) -> PlanArmTrajectory.Response:
         start = time.monotonic()
         log = self.get_logger()
+        arm = request.arm
         try:
-            arm = request.arm
-            self._planner.arm(arm)
-            world = self._world(request.holding_object)
-            goal = request.goal_type
-            Request = PlanArmTrajectory.Request
             with self._plan_lock:
                 self._configure()
-                if goal == Request.GOAL_JOINTS:
-                    result = self._planner.plan_to_joints(arm, request.joint_positions, world)
-                elif goal in (Request.GOAL_PALM_POSE, Request.GOAL_CARTESIAN):
-                    X = ros_conversions.pose_to_matrix(request.palm_pose.pose, "palm_pose")
-                    X_BG = self._base_pose(arm, X, request.palm_pose.header.frame_id, "palm_pose")
-                    if goal == Request.GOAL_PALM_POSE:
-                        d = request.approach_distance
-                        result = self._planner.plan_to_pose(arm, X_BG, world, d)
-                    else:
-                        speed = request.max_palm_speed
-                        result = self._planner.plan_cartesian(arm, X_BG, world, speed=speed)
-                else:
-                    raise PlanningError(
-                        f"goal_type {goal} is not 0 (palm pose), 1 (joints) or 2 (cartesian)"
-                    )
+                motion = motion_conversions.motion_request_from_msg(
+                    request, self._planner, self._world(), self._resolve_object
+                )
+                cartesian = request.goal_type == PlanArmTrajectory.Request.GOAL_CARTESIAN
+                result = self._plan(motion, request.max_palm_speed if cartesian else 0.0)
         except Exception as exc:
             response.planning_seconds = time.monotonic() - start
+            if isinstance(exc, HandoffError):
+                response.rejection_code = int(RejectionCode.INVALID_GOAL)
             return refuse(response, exc, log)
         response.planning_seconds = time.monotonic() - start
-        response.success = result.success
-        response.rejection_code = int(result.code)
+        motion_conversions.result_to_response(result, response)
         if not result.success:
-            response.message = f"{result.code.name}: {result.message}"
             log.warning(f"{arm}: no plan: {response.message}")
             return response
-        response.message = result.message
-        response.trajectory = ros_conversions.trajectory_to_msg(result.trajectory)
         if request.execute:
             self._trajectory_pubs[arm].publish(response.trajectory)
         log.info(f"{arm}: {result.message}" + (" (published)" if request.execute else ""))
         return response
+
+    def _plan(self, request: MotionRequest, palm_speed: float) -> MotionResult:
+        """`LocalMotion.plan`; a straight palm motion under a speed cap [m/s] (which a
+        MotionRequest does not carry) on the same request's planner."""
+        if request.goal != "cartesian" or palm_speed == 0.0:
+            return self._motion.plan(request)
+        try:
+            request.validate()
+            return self._motion.planner(request).plan_cartesian(
+                request.arm,
+                request.target,
+                request.state,
+                speed=palm_speed,
+                segment=request.segment,
+                ignore=request.ignore,
+            )
+        except HandoffError as exc:
+            return MotionResult(False, RejectionCode.INVALID_GOAL, str(exc))
 
     # ----------------------------------------------------------------- ranked grasps
 
@@ -280,12 +340,15 @@ class ArmMotionPlannerNode(Node):
         try:
             arm = msg.hander_arm or "hander"
             self._planner.arm(arm)
-            obj = ros_conversions.object_from_msg(msg.object)
+            obj = ros_conversions.object_from_msg(msg.object, self._mesh_policy())
             X = ros_conversions.pose_to_matrix(msg.object.pose.pose, "object.pose")
             X_BO = self._base_pose(arm, X, msg.object.pose.header.frame_id, "object.pose")
             X_WO = self._planner.arm(arm).X_WB @ X_BO
             with self._state_lock:
                 self._object = (obj.mesh, X_WO, obj.name)
+            if not values(self, PARAMETERS)["follow_ranked_grasps"]:
+                log.info(f"[{tag}] ranked grasps of {obj.name}: not followed (an executive drives)")
+                return
             grasps, hints = [], []
             names = self._planner.arm(arm).joint_names
             for g in msg.grasps:

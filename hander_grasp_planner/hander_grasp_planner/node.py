@@ -30,7 +30,9 @@ from hander_grasp_planner.receivers import ReceiverClients, ReceiverUnavailableE
 from handoff_core.algorithm1 import ReceiverJob, evaluate_pairs
 from handoff_core.deadline import MAX_DEADLINE, Deadline, choose_deadline
 from handoff_core.errors import DeadlineExceededError, HandoffError
+from handoff_core.gripper import reaches_of
 from handoff_core.hander_planner import HanderParams, HanderPlanner
+from handoff_core.objects import check_reach
 from handoff_core.params import ParameterError, ReceiverParams
 from handoff_core.results import ReceiverEvaluation, rejection_summary
 from handoff_core.scene import load_scene
@@ -222,6 +224,7 @@ class HanderGraspPlannerNode(Node):
                 response.queue_position = ahead
                 policy = parameters.mesh_policy_from(values(self, PARAMETERS))
                 obj = conversions.object_from_msg(request.object, policy)
+                check_reach(obj, reaches_of({n: a.gripper for n, a in self._scene.arms.items()}))
                 X_BO = self._object_pose(request)
                 log.info(
                     f"[{request_id}] planning {obj.name}: n_h={params.n_iterations} "
@@ -273,6 +276,8 @@ class HanderGraspPlannerNode(Node):
                 f"{len(plan.grasps)} grasps in {time.monotonic() - start:.2f} s; rank 1 "
                 f"q_h {best.q_h:.3f}, epsilon {best.hander.epsilon:.3g}"
             )
+        if obj.notes:  # a repaired mesh, a suspicious size
+            response.message += "; " + "; ".join(obj.notes)
         self._publisher.publish(result)
         # Markers are for people: built and published after the answer, not before it.
         threading.Thread(

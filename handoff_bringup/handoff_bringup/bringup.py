@@ -37,7 +37,7 @@ from handoff_bringup.errors import BringupError
 from handoff_bringup.lifecycle import Graph
 from handoff_bringup.specs import GraphOptions
 from handoff_bringup.supervisor import ChildExit
-from handoff_ros.graph import GRAPH_NODES
+from handoff_ros.graph import EXECUTIVE, GRAPH_NODES
 from handoff_ros.signals import StopSignal
 
 
@@ -57,7 +57,8 @@ def add_graph_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--nodes",
         default=",".join(GRAPH_NODES),
-        help=f"comma-separated nodes to start (default: all of {', '.join(GRAPH_NODES)})",
+        help=f"comma-separated nodes to start (default: all of {', '.join(GRAPH_NODES)}; "
+        f"add {EXECUTIVE} for the /execute_handoff action)",
     )
     parser.add_argument("--receivers", type=int, default=1, help="receiver_grasp_planner instances")
     parser.add_argument(

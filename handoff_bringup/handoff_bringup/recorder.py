@@ -64,10 +64,15 @@ def message_class(type_name: str) -> Any:
         raise ImportError(f"type name {type_name!r} is not 'pkg/kind/Type'")
     package, kind, name = parts
     module = importlib.import_module(f"{package}.{kind}")
-    try:
+    if hasattr(module, name):
         return getattr(module, name)
-    except AttributeError:
-        raise ImportError(f"module {package}.{kind} has no type {name}") from None
+    # an action's other types hang off its class: Name.Goal, Name.Impl.FeedbackMessage
+    action, _, part = name.partition("_")
+    cls = getattr(module, action, None)
+    for owner in (cls, getattr(cls, "Impl", None)):
+        if kind == "action" and part and owner is not None and hasattr(owner, part):
+            return getattr(owner, part)
+    raise ImportError(f"module {package}.{kind} has no type {name}")
 
 
 def profile_dict(qos: QoSProfile) -> dict[str, Any]:

@@ -90,7 +90,9 @@ def object_from_msg(msg: ObjectDescription, policy: MeshPolicy | None = None) ->
 
     Mesh files are read only as `policy` allows (`handoff_core.mesh_policy`: under its
     roots, within its size limit; default `MeshPolicy.default()`), inline meshes only
-    within its face and vertex limits. mesh_scale: 0 means 1; otherwise a finite number > 0.
+    within its face and vertex limits (files: within its face limit once read). A mesh
+    that is not watertight is repaired (`GraspObject.repair`, `GraspObject.notes` for the
+    response message). mesh_scale: 0 means 1; otherwise a finite number > 0.
     """
     policy = policy if policy is not None else MeshPolicy.default()
     if msg.mesh_scale == 0.0:
@@ -113,12 +115,17 @@ def object_from_msg(msg: ObjectDescription, policy: MeshPolicy | None = None) ->
     if msg.source == ObjectDescription.SOURCE_MESH_FILE:
         if not msg.mesh_path:
             raise ObjectError("object.mesh_path is empty (source SOURCE_MESH_FILE)")
-        return load_object(policy.resolve(msg.mesh_path), scale=scale)
+        return load_object(policy.resolve(msg.mesh_path), scale=scale, max_faces=policy.max_faces)
     if msg.source == ObjectDescription.SOURCE_INLINE_MESH:
         policy.check_inline(len(msg.mesh.vertices), len(msg.mesh.triangles))
         vertices = np.array([[v.x, v.y, v.z] for v in msg.mesh.vertices], dtype=float) * scale
         faces = np.array([list(t.vertex_indices) for t in msg.mesh.triangles], dtype=np.int64)
-        return object_from_mesh(vertices.reshape(-1, 3), faces.reshape(-1, 3), msg.id or "mesh")
+        return object_from_mesh(
+            vertices.reshape(-1, 3),
+            faces.reshape(-1, 3),
+            msg.id or "mesh",
+            max_faces=policy.max_faces,
+        )
     raise ObjectError(f"object.source {msg.source} is not one of 0 (id), 1 (mesh file), 2 (mesh)")
 
 

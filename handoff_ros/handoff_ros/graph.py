@@ -31,6 +31,15 @@ PLAN_ARM_TRAJECTORY = "plan_arm_trajectory"
 """arm_motion_planner: handoff_msgs/srv/PlanArmTrajectory."""
 RESET_SCENE = "reset_scene"
 """jaco_sim_driver: handoff_msgs/srv/ResetScene."""
+SIM_MONITOR = "handoff/sim_monitor"
+"""jaco_sim_driver: handoff_msgs/srv/SimMonitor (the world's state, the step monitor)."""
+EXECUTE_HANDOFF = "execute_handoff"
+"""handoff_executive: handoff_msgs/action/ExecuteHandoff (the whole handoff, executed)."""
+
+
+def execute_trajectory(arm: str) -> str:
+    """jaco_sim_driver: handoff_msgs/srv/ExecuteTrajectory of `arm` (answers when done)."""
+    return f"{arm}/execute_trajectory"
 
 
 def gripper_command(arm: str) -> str:
@@ -49,6 +58,10 @@ RANKED_GRASPS = "handoff/ranked_grasps"
 """hander_grasp_planner -> arm_motion_planner: handoff_msgs/msg/RankedGrasps (RESULT_QOS)."""
 MARKERS = "handoff/markers"
 """hander_grasp_planner: visualization_msgs/msg/MarkerArray of the top pairs (RESULT_QOS)."""
+OBJECT_POSE = "handoff/object_pose"
+"""jaco_sim_driver: geometry_msgs/msg/PoseStamped of the object in the world (SENSOR_QOS)."""
+CONTACT_EVENTS = "handoff/contact_events"
+"""jaco_sim_driver: handoff_msgs/msg/ContactEvent, robot-robot contacts (COMMAND_QOS)."""
 
 
 def joint_trajectory(arm: str) -> str:
@@ -99,6 +112,8 @@ JOINT_STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 """What the driver publishes joint states with (reliable: every subscriber matches)."""
 JOINT_STATE_SUBSCRIPTION_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
 """Joint state subscriptions: best effort matches reliable and best-effort publishers."""
+SENSOR_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+"""A measured stream recorded in bags (the object's pose): reliable, so a bag has it all."""
 SERVICE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 """The planners' services and their clients: a request queue deep enough that a burst of
 requests (20 clients, or K_h receiver evaluations at once) is never dropped by the
@@ -112,8 +127,12 @@ HANDER = "hander_grasp_planner"
 RECEIVER = "receiver_grasp_planner"
 MOTION = "arm_motion_planner"
 SIM = "jaco_sim_driver"
+EXECUTIVE = "handoff_executive"
 RECORDER = "recorder"
 GRAPH_NODES = (HANDER, RECEIVER, MOTION, SIM)
+"""The planning graph (plan, pick and lift: `handoff_bringup.demo`)."""
+HANDOFF_NODES = (*GRAPH_NODES, EXECUTIVE)
+"""The planning graph and the executive (the whole handoff: `handoff_bringup.handoff_demo`)."""
 """The planning and execution nodes, in start order."""
 RECORDER_NODE_NAME = "handoff_recorder"
 RECORDER_PACKAGE = "handoff_bringup"
@@ -182,9 +201,9 @@ def default_graph(
     Raises:
         ValueError: an unknown node name, or receivers < 1.
     """
-    unknown = [n for n in nodes if n not in GRAPH_NODES]
+    unknown = [n for n in nodes if n not in HANDOFF_NODES]
     if unknown:
-        raise ValueError(f"unknown nodes {unknown}; the graph's nodes are {list(GRAPH_NODES)}")
+        raise ValueError(f"unknown nodes {unknown}; the graph's nodes are {list(HANDOFF_NODES)}")
     if receivers < 1:
         raise ValueError(f"receivers must be >= 1, got {receivers}")
     out: list[GraphNode] = []
@@ -218,14 +237,27 @@ def default_graph(
                 for i in range(1, receivers + 1)
             ]
         elif node == MOTION:
+            # with the executive in the graph, it alone moves the arms
+            follow = (("follow_ranked_grasps", False),) if EXECUTIVE in nodes else ()
             out.append(
                 GraphNode(
                     MOTION,
                     MOTION,
                     MOTION,
                     f"{MOTION}.yaml",
+                    parameters=follow,
                     services=(PLAN_ARM_TRAJECTORY,),
                     topics=tuple(joint_trajectory(arm) for arm in ARMS),
+                )
+            )
+        elif node == EXECUTIVE:
+            out.append(
+                GraphNode(
+                    EXECUTIVE,
+                    EXECUTIVE,
+                    EXECUTIVE,
+                    f"{EXECUTIVE}.yaml",
+                    services=(f"{EXECUTE_HANDOFF}/_action/send_goal",),
                 )
             )
         else:
@@ -235,7 +267,7 @@ def default_graph(
                     SIM,
                     SIM,
                     f"{SIM}.yaml",
-                    services=(RESET_SCENE, gripper_command(HANDER_ARM)),
+                    services=(RESET_SCENE, gripper_command(HANDER_ARM), SIM_MONITOR),
                     topics=(joint_states(HANDER_ARM), execution_result(HANDER_ARM)),
                 )
             )

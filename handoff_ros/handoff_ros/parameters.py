@@ -179,7 +179,11 @@ def mesh_policy_specs() -> list[ParameterSpec]:
             2**40,
         ),
         ParameterSpec(
-            "max_mesh_faces", DEFAULT_MAX_FACES, "Largest inline mesh [triangles].", 1, 10**8
+            "max_mesh_faces",
+            DEFAULT_MAX_FACES,
+            "Largest mesh, inline or file [triangles].",
+            1,
+            10**8,
         ),
         ParameterSpec(
             "max_mesh_vertices", DEFAULT_MAX_VERTICES, "Largest inline mesh [vertices].", 1, 10**8

@@ -11,6 +11,11 @@ parameter, else (D.1) of `handoff_core.deadline` from n_r) counts from when the
 evaluation starts; past it the annealing stops and the answer is success=false with
 `deadline_exceeded` and what was found so far. Requests are evaluated one at a time,
 in arrival order (the service's queue holds `graph.SERVICE_QOS` depth).
+
+The re-plan on the held object (thesis §6.3): a request with `warm_start` grasps seeds
+the annealing with them (`ReceiverPlanner.evaluate`), and with `receiver_ik` only
+receivers the scene arm reaches with the object at `object.pose` are kept (IK inside the
+search with an avoid list; `handoff_ros.receiver_conversions`).
 """
 
 from __future__ import annotations
@@ -23,9 +28,11 @@ from pathlib import Path
 import rclpy
 from rclpy.node import Node
 
+from handoff_core.arm import ArmModel, load_arm
 from handoff_core.deadline import MAX_DEADLINE, Deadline, choose_deadline
 from handoff_core.errors import DeadlineExceededError, GripperError, HandoffError
 from handoff_core.gripper import GripperModel, load_gripper
+from handoff_core.objects import check_reach
 from handoff_core.params import ParameterError
 from handoff_core.paths import config_path
 from handoff_core.receiver_planner import ReceiverParams, ReceiverPlanner
@@ -33,6 +40,7 @@ from handoff_core.scene import load_scene
 from handoff_msgs.srv import EvaluateReceiverGrasps
 from handoff_ros import conversions, graph, parameters
 from handoff_ros.parameters import ParameterSpec, values
+from handoff_ros.receiver_conversions import replan_inputs
 from handoff_ros.runtime import introspect, refuse, spin_node
 
 ROLE = "receiver"
@@ -74,6 +82,8 @@ class ReceiverGraspPlannerNode(Node):
         placement = self._scene.arm(p["arm"])
         gripper_file = config_path(p["gripper"]) if p["gripper"] else placement.gripper
         self._planner = ReceiverPlanner(load_gripper(gripper_file))
+        self._arm_name = p["arm"]
+        self._arm_model: ArmModel | None = None
         self._grippers: dict[str, GripperModel] = {}
         self._service = self.create_service(
             EvaluateReceiverGrasps,
@@ -95,6 +105,13 @@ class ReceiverGraspPlannerNode(Node):
                 raise GripperError(f"unknown gripper {name!r}: no description {path}")
             self._grippers[name] = load_gripper(path)
         return self._grippers[name]
+
+    def _arm(self) -> ArmModel:
+        """The receiver arm (tip at the gripper's palm), loaded at the first IK request."""
+        if self._arm_model is None:
+            urdf = self._scene.arm(self._arm_name).urdf
+            self._arm_model = load_arm(urdf, tip_frame=self._planner.gripper.palm_link)
+        return self._arm_model
 
     def _params_for(self, request: EvaluateReceiverGrasps.Request) -> ReceiverParams:
         """Node parameters with the request's overrides (the hander's GWS parameters among
@@ -138,9 +155,24 @@ class ReceiverGraspPlannerNode(Node):
             obj = conversions.object_from_msg(request.object, policy)
             hander = conversions.grasp_from_msg(request.hander_grasp, "hander_grasp")
             hander_gripper = self._hander_gripper(hander.gripper)
+            warm, ik = replan_inputs(
+                request,
+                self._scene,
+                self._arm_name,
+                self._arm() if request.receiver_ik else None,
+            )
+            check_reach(
+                obj,
+                {
+                    f"receiver {self._planner.gripper.name}": self._planner.gripper.reach,
+                    f"hander {hander_gripper.name}": hander_gripper.reach,
+                },
+            )
             log.info(
                 f"[{tag}] {obj.name}: n_r={params.n_iterations} K_r={params.k} "
                 f"deadline {seconds:.3g} s"
+                + (f", {len(warm)} warm-start grasps" if warm else "")
+                + (", receiver IK" if ik is not None else "")
             )
 
             def progress(_stage: str, _fraction: float, _best: float) -> None:
@@ -148,7 +180,13 @@ class ReceiverGraspPlannerNode(Node):
                     raise HandoffError("receiver_grasp_planner is shutting down")
 
             evaluation = self._planner.evaluate(
-                obj, hander, hander_gripper, params, progress=deadline.progress(progress)
+                obj,
+                hander,
+                hander_gripper,
+                params,
+                progress=deadline.progress(progress),
+                warm_start=warm,
+                ik=ik,
             )
             if deadline.passed():
                 raise deadline.exceeded(
@@ -167,6 +205,7 @@ class ReceiverGraspPlannerNode(Node):
             f"{len(evaluation.pairs)} receiving grasps, Q_r {evaluation.Q_r:.3f}, "
             f"{len(evaluation.rejected)} rejected"
             + (f" ({evaluation.reason})" if evaluation.reason else "")
+            + "".join(f"; {note}" for note in obj.notes)
         )
         log.info(f"[{tag}] {response.message} in {response.seconds:.2f} s")
         return response

@@ -379,3 +379,14 @@ def test_full_disk_keeps_the_bag_readable(peer: Peer, tmp_path: Path) -> None:
     finally:
         node.destroy_publisher(chatter)
         subprocess.run(["umount", "-l", str(disk)], capture_output=True)
+
+
+def test_message_class_finds_action_topic_types():
+    from handoff_bringup.recorder import message_class
+    from handoff_msgs.action import ExecuteHandoff
+
+    feedback = message_class("handoff_msgs/action/ExecuteHandoff_FeedbackMessage")
+    assert feedback is ExecuteHandoff.Impl.FeedbackMessage
+    assert message_class("handoff_msgs/action/ExecuteHandoff_Goal") is ExecuteHandoff.Goal
+    with pytest.raises(ImportError):
+        message_class("handoff_msgs/action/ExecuteHandoff_NoSuchPart")

@@ -12,6 +12,7 @@ import copy
 import json
 import math
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -209,6 +210,16 @@ def test_failure_codes_are_the_issue_s_nine():
         "release_retreat",
         "place",
     ]
+
+
+def test_failure_message_constants_are_the_enum_one_to_one():
+    text = (Path(__file__).resolve().parents[2] / "handoff_msgs/msg/HandoffFailure.msg").read_text()
+    pattern = re.compile(r"^uint8\s+([A-Z_][A-Z0-9_]*)\s*=\s*(\d+)", re.MULTILINE)
+    constants = {name: int(value) for name, value in pattern.findall(text)}
+    assert constants == {code.name: int(code) for code in HandoffFailure}
+    msg = pytest.importorskip("handoff_msgs.msg")
+    for code in HandoffFailure:
+        assert getattr(msg.HandoffFailure, code.name) == int(code)
 
 
 def test_params_out_of_range_are_refused():

@@ -331,16 +331,22 @@ def test_bad_object_specs_raise_object_error(tmp_path):
     open_box.update_faces(np.arange(len(open_box.faces) - 1))
     holed = tmp_path / "holed.stl"
     open_box.export(holed)
-    with pytest.raises(ObjectError, match="not watertight"):
-        load_object(str(holed))
+    # Not watertight is no longer a refusal (issue 11): the hole is filled, and said so.
+    repaired = load_object(str(holed))
+    assert repaired.repair.method == "holes filled" and repaired.mesh.is_watertight
+    with pytest.raises(ObjectError, match="has 11 faces, more than the limit max_mesh_faces = 10"):
+        load_object(str(holed), max_faces=10)
 
 
 def test_bad_inline_meshes_raise_object_error():
     box = trimesh.creation.box()
     with pytest.raises(ObjectError, match="is empty"):
         object_from_mesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=int), "empty")
-    with pytest.raises(ObjectError, match="not watertight"):
-        object_from_mesh(box.vertices, box.faces[:-2], "open")
+    assert object_from_mesh(box.vertices, box.faces[:-2], "open").repair is not None
+    with pytest.raises(ObjectError, match=r"cannot be repaired|degenerate"):
+        object_from_mesh(
+            [[0, 0, 0], [0.1, 0, 0], [0.1, 0.1, 0], [0, 0.1, 0]], [[0, 1, 2], [0, 2, 3]], "square"
+        )
     bad = box.vertices.copy()
     bad[3, 1] = np.inf
     with pytest.raises(ObjectError, match="NaN or infinite"):

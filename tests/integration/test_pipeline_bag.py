@@ -11,6 +11,7 @@ the chosen grasp, successful executions, and every message in causal order.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -62,6 +63,7 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
     options = GraphOptions(bag_dir=out, bag_name="pipeline", ready_timeout=180.0)
     with running_graph(options) as (graph, client):
         report = Pipeline(graph, client, DemoParams(**FAST_PLAN)).run()
+        time.sleep(1.0)  # let the recorder receive the last messages before it stops
         logs = node_logs(graph)
     assert graph.bag_path is not None
     exits = {e.label: e for e in graph.exits}
@@ -131,10 +133,25 @@ def test_executions_succeed(run: Run):
     assert len(trajectories) >= 2, [(r.action, r.success, r.message) for r in results]
     approach, lift = trajectories[0], trajectories[-1]
     assert approach.success, approach.message
-    assert lift.success and lift.contact_count > 0, lift.message
+    assert lift.success, lift.message
     (closed,) = events(run, GRIPPER_EVENTS, RESPONSE_RECEIVED)
     assert closed.message.response[0].success
     assert closed.message.response[0].contact_count > 0
+
+
+def test_the_lift_raises_the_object(run: Run):
+    """The lift is a height: /handoff/object_pose after the lift's execution result is at
+    least half the lift above the object's resting height before the approach."""
+    poses = run.on("/handoff/object_pose")
+    assert poses, "no /handoff/object_pose in the bag"
+    results = [m for m in run.on("/hander/execution_result") if m.message.action == "trajectory"]
+    approach_start = run.on("/hander/joint_trajectory")[0].log_time_ns
+    lifted_at = results[-1].log_time_ns
+    before = [m.message.pose.position.z for m in poses if m.log_time_ns < approach_start]
+    after = [m.message.pose.position.z for m in poses if m.log_time_ns > lifted_at]
+    assert before and after, (len(before), len(after))
+    rise = float(np.median(after[:10])) - float(np.median(before[-10:]))
+    assert rise > 0.5 * DemoParams().lift, rise
 
 
 def test_messages_in_causal_order(run: Run):

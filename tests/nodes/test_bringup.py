@@ -14,7 +14,18 @@ import pytest
 from handoff_bringup.errors import BringupError
 from handoff_bringup.specs import GraphOptions, graph_specs, parameter_text
 from handoff_bringup.supervisor import Supervisor, wait_until
-from handoff_ros.graph import GRAPH_NODES, HANDER, MOTION, RECEIVER, RECORDER, SIM, resolve
+from handoff_ros.graph import (
+    EXECUTIVE,
+    GRAPH_NODES,
+    HANDER,
+    HANDOFF_NODES,
+    MOTION,
+    RECEIVER,
+    RECORDER,
+    SIM,
+    default_graph,
+    resolve,
+)
 from handoff_ros.signals import StopSignal
 
 REPO = Path(__file__).resolve().parents[2]
@@ -140,7 +151,11 @@ def test_default_graph_keeps_the_absolute_names(tmp_path: Path):
     assert specs[RECEIVER].services == ("/evaluate_receiver_grasps",)
     assert specs[MOTION].services == ("/plan_arm_trajectory",)
     assert specs[MOTION].topics == ("/hander/joint_trajectory", "/receiver/joint_trajectory")
-    assert specs[SIM].services == ("/reset_scene", "/hander/gripper_command")
+    assert specs[SIM].services == (
+        "/reset_scene",
+        "/hander/gripper_command",
+        "/handoff/sim_monitor",
+    )
     assert specs[SIM].topics == ("/hander/joint_states", "/hander/execution_result")
     for spec in specs.values():
         assert spec.namespace == "" and "-r" not in spec.ros_args
@@ -221,3 +236,14 @@ def test_an_interrupting_stop_signal_raises_keyboard_interrupt():
         time.sleep(5.0)
     assert stop.signum == signal.SIGTERM and stop.is_set()
     assert signal.getsignal(signal.SIGINT) is before
+
+
+def test_the_handoff_graph_adds_the_executive_which_alone_moves_the_arms():
+    planning = {n.label: n for n in default_graph(GRAPH_NODES)}
+    handoff = {n.label: n for n in default_graph(HANDOFF_NODES)}
+    assert EXECUTIVE not in planning and EXECUTIVE in handoff
+    assert handoff[EXECUTIVE].services == ("execute_handoff/_action/send_goal",)
+    assert dict(planning[MOTION].parameters).get("follow_ranked_grasps", True) is True
+    assert dict(handoff[MOTION].parameters)["follow_ranked_grasps"] is False
+    with pytest.raises(ValueError):
+        default_graph(("no_such_node",))

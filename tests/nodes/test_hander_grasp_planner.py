@@ -151,7 +151,8 @@ def test_empty_mesh_file(planner, ros_node, tmp_path):
     _refused(planner, ros_node, request, "empty.stl")
 
 
-def test_non_watertight_mesh_file(planner, ros_node, tmp_path):
+def test_non_watertight_mesh_file_is_repaired_and_the_repair_named(planner, ros_node, tmp_path):
+    # Issue 11: an open mesh is no longer refused but repaired, and the answer says how.
     box = trimesh.creation.box((0.05, 0.05, 0.05))
     open_box = trimesh.Trimesh(box.vertices, box.faces[:-2], process=False)
     path = tmp_path / "open_box.stl"
@@ -159,7 +160,20 @@ def test_non_watertight_mesh_file(planner, ros_node, tmp_path):
     request = scene_request()
     request.object.source = ObjectDescription.SOURCE_MESH_FILE
     request.object.mesh_path = str(path)
-    _refused(planner, ros_node, request, "watertight")
+    node, client = planner
+    response = call(ros_node, client, request, timeout=60.0)
+    assert "mesh repaired: holes filled (1 holes closed by 4 faces)" in response.message
+    assert response.success, response.message
+    assert node.alive()
+
+
+def test_mesh_wider_than_both_grippers_is_refused(planner, ros_node, tmp_path):
+    path = tmp_path / "crate.stl"
+    trimesh.creation.box((0.4, 0.4, 0.4)).export(path)
+    request = scene_request()
+    request.object.source = ObjectDescription.SOURCE_MESH_FILE
+    request.object.mesh_path = str(path)
+    _refused(planner, ros_node, request, "cannot be grasped", "hander kg3", "receiver kg3")
 
 
 def test_nan_quaternion(planner, ros_node):

@@ -67,18 +67,24 @@ def job_params(params: ReceiverParams, job: ReceiverJob) -> ReceiverParams:
 
 
 def evaluate_pairs(
-    plan: HandoffPlan, evaluate: ReceiverEvaluator, *, seed: int, gws: GwsParams
+    plan: HandoffPlan,
+    evaluate: ReceiverEvaluator,
+    *,
+    seed: int,
+    gws: GwsParams,
+    rank_by: str = "Q_p",
 ) -> HandoffPlan:
     """Algorithm 1 steps 3-7 on a plan of hander grasps: receivers, Q_r, rank by Q_p.
 
     Builds the jobs (`receiver_jobs`), has `evaluate` answer them, ranks the hander
     grasps by Q_p with q_h on the `gws` scale and records the stage's wall time
-    (`timing["receivers"]`, added to `timing["total"]`). Returns `plan`, updated.
+    (`timing["receivers"]`, added to `timing["total"]`); `rank_by` as in
+    `ranking.rank_handoff`. Returns `plan`, updated.
     """
     start = time.perf_counter()
     jobs = receiver_jobs(plan, seed, gws)
     evaluations = evaluate(jobs)
-    plan.grasps = rank_handoff([job.hander for job in jobs], evaluations, gws)
+    plan.grasps = rank_handoff([job.hander for job in jobs], evaluations, gws, rank_by)
     plan.pairs_evaluated = True
     plan.timing["receivers"] = time.perf_counter() - start
     plan.timing["total"] = plan.timing.get("total", 0.0) + plan.timing["receivers"]
@@ -139,4 +145,10 @@ def plan_handoff(
     receiver_params.validate()
     plan = hander.plan(obj, X_BO, hander_params, progress=progress)
     evaluate = local_evaluator(receiver, obj, hander.gripper, receiver_params, progress, workers)
-    return evaluate_pairs(plan, evaluate, seed=receiver_params.seed, gws=hander_params.gws)
+    return evaluate_pairs(
+        plan,
+        evaluate,
+        seed=receiver_params.seed,
+        gws=hander_params.gws,
+        rank_by=hander_params.rank_by,
+    )

@@ -8,6 +8,13 @@ IK is Levenberg-Marquardt on the SE(3) log error e = log(X_BT^-1 X_BG*) (the tip
 error in its own frame), damped with lambda = lambda0 + w |e|^2, steps clamped to the
 joint limits, restarted from random configurations within the limits until it converges
 to `position_tolerance` [m] and `rotation_tolerance` [rad] or the restarts run out.
+
+A redundant arm (more joints than the pose's 6, the Panda's 7) resolves its redundancy
+toward a rest posture q_rest when one is given (`ik(..., rest=)`): the descent starts
+there, every step adds the pull `REST_GAIN (q_rest - q)` projected into the null space
+of the task Jacobian, N = I - Je^T (Je Je^T + lambda I)^-1 Je, and a converged solution
+keeps moving in that null space (`REST_STEPS` steps at most, the pose held) until the
+pull is spent.
 """
 
 from __future__ import annotations
@@ -46,6 +53,8 @@ class ArmModel:
     LM_DAMPING = 0.05
     LM_STALL = 8
     LM_MAX_STEP = 0.6
+    REST_GAIN = 0.5
+    REST_STEPS = 50
 
     def __init__(self, model: pin.Model, tip_frame: str, source: Path) -> None:
         self.model = model
@@ -109,11 +118,14 @@ class ArmModel:
         position_tolerance: float = 1e-3,
         rotation_tolerance: float = 1e-2,
         max_iterations: int = 80,
+        rest: np.ndarray | None = None,
     ) -> IkResult:
         """Joint angles placing the tip at X_BG (4, 4), within the joint limits.
 
-        Starts from q_seed (if given), then from up to `restarts` random configurations.
-        Fails fast, without iterating, when the position is out of reach.
+        Starts from q_seed (if given; else from `rest` if given), then from up to
+        `restarts` random configurations. With `rest` (nq,) [rad] the redundancy is
+        resolved toward it (module docstring). Fails fast, without iterating, when the
+        position is out of reach.
         """
         t0 = time.perf_counter()
         X = np.asarray(X_BG, dtype=float)
@@ -123,6 +135,9 @@ class ArmModel:
         if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
             raise RobotError("X_BG's rotation part is not a rotation matrix")
         rng = self._rng if rng is None else rng
+        rest = None if rest is None else self.clip(np.asarray(rest, dtype=float))
+        if q_seed is None and rest is not None:
+            q_seed = rest
         q_best = self.clip(np.asarray(q_seed, dtype=float)) if q_seed is not None else None
         dist = float(np.linalg.norm(X[:3, 3] - self.shoulder))
         if not self.reachable(X[:3, 3]):
@@ -144,7 +159,7 @@ class ArmModel:
             seeded = start == 0 and q_best is not None
             q0 = q_best if seeded else self.random_configuration(rng)
             q, pe, re, n = self._solve(
-                oMdes, q0, position_tolerance, rotation_tolerance, max_iterations
+                oMdes, q0, position_tolerance, rotation_tolerance, max_iterations, rest=rest
             )
             iters += n
             if pe / position_tolerance + re / rotation_tolerance < (
@@ -159,7 +174,13 @@ class ArmModel:
         if pe < 20 * position_tolerance and re < 20 * rotation_tolerance:
             # Nearly there (typically a slow, limit-bound descent): polish the best start.
             q2, pe2, re2, n = self._solve(
-                oMdes, q, position_tolerance, rotation_tolerance, 4 * max_iterations, stall=10**9
+                oMdes,
+                q,
+                position_tolerance,
+                rotation_tolerance,
+                4 * max_iterations,
+                stall=10**9,
+                rest=rest,
             )
             iters += n
             if pe2 <= position_tolerance and re2 <= rotation_tolerance:
@@ -193,6 +214,7 @@ class ArmModel:
         tol_r: float,
         max_it: int,
         stall: int | None = None,
+        rest: np.ndarray | None = None,
     ) -> tuple[np.ndarray, float, float, int]:
         """One Levenberg-Marquardt descent from q; returns (q, position err, rotation err, its)."""
         model, data, fid = self.model, self.data, self.tip_id
@@ -210,6 +232,8 @@ class ArmModel:
             pe = float(np.linalg.norm(oMdes.translation - oMf.translation))
             re = float(np.linalg.norm(err[3:]))
             if pe <= tol_p and re <= tol_r:
+                if rest is not None:
+                    q, pe, re = self._toward_rest(oMdes, q, rest, tol_p, tol_r)
                 return q, pe, re, it
             e2 = float(err @ err)
             n_stall = n_stall + 1 if e2 > 0.95 * prev else 0
@@ -219,6 +243,8 @@ class ArmModel:
             Je = pin.Jlog6(iMd.inverse()) @ J  # d(err)/dq = -Je
             damping = (self.LM_DAMPING0 + self.LM_DAMPING * e2) * eye
             dq = Je.T @ np.linalg.solve(Je @ Je.T + damping, err)
+            if rest is not None:
+                dq += self._null_pull(Je, damping, q, rest)
             # Active set: joints at a limit that the step pushes further out are frozen.
             blocked = ((q <= self.lower) & (dq < 0)) | ((q >= self.upper) & (dq > 0))
             if blocked.any():
@@ -229,6 +255,47 @@ class ArmModel:
                 dq *= self.LM_MAX_STEP / step
             q = self.clip(q + dq)
         return q, pe, re, it
+
+    def _null_pull(
+        self, Je: np.ndarray, damping: np.ndarray, q: np.ndarray, rest: np.ndarray
+    ) -> np.ndarray:
+        """REST_GAIN (q_rest - q) projected into the null space of the task Jacobian Je."""
+        pull = self.REST_GAIN * (rest - q)
+        return pull - Je.T @ np.linalg.solve(Je @ Je.T + damping, Je @ pull)
+
+    def _toward_rest(
+        self, oMdes: pin.SE3, q: np.ndarray, rest: np.ndarray, tol_p: float, tol_r: float
+    ) -> tuple[np.ndarray, float, float]:
+        """Null-space steps toward `rest` from a converged q, each corrected back onto the
+        pose and kept only while the pose stays within tolerance."""
+        model, data, fid = self.model, self.data, self.tip_id
+        pe = re = 0.0
+        for _ in range(self.REST_STEPS):
+            pin.computeJointJacobians(model, data, q)
+            oMf = pin.updateFramePlacement(model, data, fid)
+            iMd = oMf.actInv(oMdes)
+            err = pin.log6(iMd).vector
+            Je = pin.Jlog6(iMd.inverse()) @ pin.getFrameJacobian(model, data, fid, pin.LOCAL)
+            damping = self.LM_DAMPING0 * np.eye(6)
+            dq = self._null_pull(Je, damping, q, rest)
+            dq += Je.T @ np.linalg.solve(Je @ Je.T + damping, err)
+            if np.abs(dq).max() < 1e-4:
+                break
+            q_new = self.clip(q + dq)
+            X = pin.SE3(self.fk(q_new))
+            pe_new = float(np.linalg.norm(oMdes.translation - X.translation))
+            re_new = float(np.linalg.norm(pin.log3(X.rotation.T @ oMdes.rotation)))
+            if pe_new > tol_p or re_new > tol_r:
+                break
+            q, pe, re = q_new, pe_new, re_new
+        else:
+            return q, pe, re
+        X = pin.SE3(self.fk(q))
+        return (
+            q,
+            float(np.linalg.norm(oMdes.translation - X.translation)),
+            float(np.linalg.norm(pin.log3(X.rotation.T @ oMdes.rotation))),
+        )
 
     def _max_reach(self) -> float:
         """Max distance [m] of the tip from the shoulder: sampling, then gradient ascent."""

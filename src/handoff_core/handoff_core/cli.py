@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 from handoff_core.errors import HandoffError
 
 if TYPE_CHECKING:
+    from handoff_core.objects import GraspObject
     from handoff_core.params import HanderParams
     from handoff_core.results import HandoffPlan, RankedGrasp
 
@@ -36,6 +37,18 @@ SUBCOMMANDS = {
     "execute": (
         "handoff_core.execution.cli",
         "plan and execute a whole handoff in PyBullet (thesis §1, steps 1-5)",
+    ),
+    "evaluate": (
+        "handoff_core.evaluation.cli",
+        "execute every rank, seed, object and method; the Chapter 5 report",
+    ),
+    "report": (
+        "handoff_core.evaluation.report_cli",
+        "regenerate the evaluation report from results",
+    ),
+    "render": (
+        "handoff_core.evaluation.render_cli",
+        "draw a plan's grasp pairs (two views) to a PNG",
     ),
 }
 """Subcommand -> (module whose `register(subparsers)` adds its parser, one-line help)."""
@@ -112,18 +125,32 @@ def hander_params(args: argparse.Namespace) -> HanderParams:
     return HanderParams(**_options(args, HANDER_OPTIONS), weights=weights)
 
 
-def run_plan(args: argparse.Namespace) -> HandoffPlan:
-    """Plan for the requested object resting on the scene's table."""
+def plan_object(args: argparse.Namespace) -> GraspObject:
+    """The object to plan for (`--object`, `--mesh-scale`; default the scene's), refused
+    when it is wider than every scene gripper opens; its repair and warnings on stderr."""
+    from handoff_core.gripper import reaches_of
+    from handoff_core.objects import check_reach, load_object
+    from handoff_core.scene import load_scene
+
+    scene = load_scene(args.scene)
+    obj = load_object(args.object or scene.object_spec, scale=args.mesh_scale)
+    check_reach(obj, reaches_of({name: arm.gripper for name, arm in scene.arms.items()}))
+    for note in obj.notes:
+        print(f"handoff: {note}", file=sys.stderr)
+    return obj
+
+
+def run_plan(args: argparse.Namespace, obj: GraspObject | None = None) -> HandoffPlan:
+    """Plan for the requested object (`plan_object`, unless given) on the scene's table."""
     from handoff_core.algorithm1 import plan_handoff
     from handoff_core.hander_planner import HanderPlanner
-    from handoff_core.objects import load_object
     from handoff_core.params import ReceiverParams
     from handoff_core.receiver_planner import ReceiverPlanner
     from handoff_core.scene import load_scene
     from handoff_core.transforms import invert_pose
 
     scene = load_scene(args.scene)
-    obj = load_object(args.object or scene.object_spec, scale=args.mesh_scale)
+    obj = plan_object(args) if obj is None else obj
     X_WO = scene.object_pose_on_table(obj.vertices)
     X_BO = invert_pose(scene.arm(args.arm).X_WB) @ X_WO
     params = hander_params(args)
@@ -204,9 +231,10 @@ def format_pairs_table(plan: HandoffPlan) -> str:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    plan = run_plan(args)
+    obj = plan_object(args)
+    plan = run_plan(args, obj)
     if args.json:
-        print(json.dumps(plan.to_dict(), indent=2))
+        print(json.dumps({**plan.to_dict(), "object_mesh": obj.notes_dict()}, indent=2))
     else:
         print(format_table(plan))
     return 0 if plan.grasps else 1

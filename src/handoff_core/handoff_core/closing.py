@@ -1,10 +1,12 @@
 """Closing the fingers from a pre-grasp posture until they touch the object (thesis §3.2.3).
 
-Each under-actuated finger is driven by one motor on its proximal joint. While
-nothing is touched the distal joint follows at the gripper's free coupling
-ratio; when the proximal link is stopped by a contact (or its joint limit) the
-distal joint goes on closing until it is stopped too or reaches its limit; a
-finger whose distal link touches first stops there. Contacts are found on dense
+Each finger is driven by one motor on its proximal joint, in its closing direction
+(`Underactuation.direction`). While nothing is touched the distal joint (if any)
+follows at the gripper's coupling ratio; when the proximal link of an under-actuated
+finger (`Underactuation.adaptive`, the KG-3's) is stopped by a contact (or its joint
+limit) the distal joint goes on closing until it is stopped too or reaches its limit;
+a finger whose distal link touches first stops there, and a rigid one (a parallel
+jaw's one-joint finger) stops at its first contact. Contacts are found on dense
 samples of the link primitives and located by bisection of the last step, so a
 finger ends within `tolerance` of the surface without penetrating it.
 """
@@ -22,15 +24,19 @@ from handoff_core.results import Contact
 from handoff_core.transforms import transform_points
 
 PHASE_PROXIMAL, PHASE_DISTAL, PHASE_DONE = 0, 1, 2
+PATCH_MIN_SPAN = 0.002
+"""Narrowest contact patch [m] given as its corners (`FingerCloser.contacts`)."""
 
 
 @dataclass(frozen=True)
 class ClosingParams:
-    """How finely fingers close: a motor `step` [rad] of the proximal joint, bisected
+    """How finely fingers close: a motor `step` [rad] of the proximal joint (`linear_step`
+    [m] for a prismatic one), bisected
     `bisections` times at a contact; a link within `tolerance` [m] of the object touches
     it; links are sampled `sample_spacing` [m] apart."""
 
     step: float = 0.04  # [rad]
+    linear_step: float = 0.002  # [m], the motor step of a prismatic finger joint
     bisections: int = 12
     tolerance: float = 0.001  # [m]
     sample_spacing: float = 0.004  # [m]
@@ -53,7 +59,7 @@ def dense_link_samples(gripper: GripperModel, spacing: float) -> list[np.ndarray
     """
     per_link: list[list[np.ndarray]] = [[] for _ in gripper.link_names]
     for shape in gripper.shapes:
-        p_S = primitive_surface_samples(shape.kind, shape.size, spacing)
+        p_S = primitive_surface_samples(shape.kind, shape.size, spacing, shape.mesh)
         p_L = p_S @ shape.X_LS[:3, :3].T + shape.X_LS[:3, 3]
         per_link[gripper.link_names.index(shape.link)].append(p_L)
     return [np.concatenate(p) if p else np.zeros((0, 3)) for p in per_link]
@@ -70,12 +76,19 @@ class FingerCloser:
         self._proximal = np.asarray(ua.proximal, dtype=int)
         self._distal = np.asarray(ua.distal, dtype=int)
         self._coupling = np.asarray(ua.free_coupling, dtype=float)
+        self._adaptive = np.asarray(ua.adaptive, dtype=bool)
+        self._direction = np.asarray(ua.direction, dtype=float)
+        kinds = [gripper.joints[j].kind for j in self._proximal]
+        self._prismatic = [kind == "prismatic" for kind in kinds]
+        self._linear_step = self.params.linear_step
         joint_child = {j.name: j.child for j in gripper.joints}
         names = gripper.link_names
         self._proximal_link = [
             names.index(joint_child[gripper.joint_names[j]]) for j in self._proximal
         ]
-        self._distal_link = [names.index(joint_child[gripper.joint_names[j]]) for j in self._distal]
+        self._distal_link = [
+            names.index(joint_child[gripper.joint_names[j]]) if j >= 0 else -1 for j in self._distal
+        ]
 
     def _link_clearance(
         self,
@@ -118,15 +131,20 @@ class FingerCloser:
                 phase = PHASE_PROXIMAL
                 while phase != PHASE_DONE:
                     delta = np.zeros_like(q[k])
+                    s = self._direction[f] * (self._linear_step if self._prismatic[f] else step)
                     if phase == PHASE_PROXIMAL:
-                        delta[jp], delta[jd] = step, self._coupling[f] * step
-                        links = (self._proximal_link[f], self._distal_link[f])
+                        delta[jp] = s
+                        links = (self._proximal_link[f],)
+                        if jd >= 0:
+                            delta[jd] = self._coupling[f] * s
+                            links = (self._proximal_link[f], self._distal_link[f])
                     else:
-                        delta[jd] = step
+                        delta[jd] = s
                         links = (self._distal_link[f],)
                     q_new = np.clip(q[k] + delta, lower, upper)
                     if np.allclose(q_new, q[k]):
-                        phase = PHASE_DISTAL if phase == PHASE_PROXIMAL else PHASE_DONE
+                        more = phase == PHASE_PROXIMAL and jd >= 0 and self._adaptive[f]
+                        phase = PHASE_DISTAL if more else PHASE_DONE
                         continue
                     hit = [
                         link for link in links if self._blocked(obj, X_OG[k], q_new, link, table_O)
@@ -146,7 +164,12 @@ class FingerCloser:
                     q_hit = q[k] + hi * (q_new - q[k])
                     q[k] = q[k] + lo * (q_new - q[k])
                     hit = [i for i in links if self._blocked(obj, X_OG[k], q_hit, i, table_O)]
-                    if phase == PHASE_PROXIMAL and hit == [self._proximal_link[f]]:
+                    if (
+                        phase == PHASE_PROXIMAL
+                        and hit == [self._proximal_link[f]]
+                        and jd >= 0
+                        and self._adaptive[f]
+                    ):
                         phase = PHASE_DISTAL
                     else:
                         phase = PHASE_DONE
@@ -185,7 +208,10 @@ class FingerCloser:
         """Links within `tolerance` of the object: one contact each, and the max penetration [m].
 
         The contact point is the object surface point closest to the link; its normal is
-        the inward surface normal (the direction the link pushes).
+        the inward surface normal (the direction the link pushes). With the gripper's
+        `patch_contacts`, a link whose samples touch over a patch wider than
+        `PATCH_MIN_SPAN` gives the patch's extreme points along its two principal axes
+        instead (up to four contacts, each with its own normal).
         """
         X_GL = self.gripper.link_poses(q)
         found: list[Contact] = []
@@ -198,7 +224,16 @@ class FingerCloser:
             i = int(np.argmin(closest.distances))
             d = float(closest.distances[i])
             deepest = max(deepest, -d)
-            if d <= self.params.tolerance:
+            if d <= self.params.tolerance and self.gripper.patch_contacts:
+                touching = closest.distances <= self.params.tolerance
+                found += _patch_contacts(
+                    closest.points[touching],
+                    closest.normals[touching],
+                    closest.points[i],
+                    -closest.normals[i],
+                    self.gripper.link_names[link],
+                )
+            elif d <= self.params.tolerance:
                 found.append(
                     Contact(
                         p_OC=closest.points[i].copy(),
@@ -207,3 +242,22 @@ class FingerCloser:
                     )
                 )
         return found, deepest
+
+
+def _patch_contacts(
+    points: np.ndarray, normals: np.ndarray, p0: np.ndarray, n0: np.ndarray, link: str
+) -> list[Contact]:
+    """The extreme points of a contact patch `points (m, 3)` along its two principal
+    axes (normals: the object's outward ones there), or the single (p0, n0) when the
+    patch is narrower than `PATCH_MIN_SPAN`."""
+    if len(points) >= 3:
+        centred = points - points.mean(axis=0)
+        _, _, axes = np.linalg.svd(centred, full_matrices=False)
+        along = centred @ axes[:2].T  # (m, 2) in the patch plane
+        if np.ptp(along[:, 0]) >= PATCH_MIN_SPAN:
+            picks = [int(np.argmin(along[:, 0])), int(np.argmax(along[:, 0]))]
+            if np.ptp(along[:, 1]) >= PATCH_MIN_SPAN:
+                picks += [int(np.argmin(along[:, 1])), int(np.argmax(along[:, 1]))]
+            picks = list(dict.fromkeys(picks))
+            return [Contact(p_OC=points[k].copy(), n_OC=-normals[k], link=link) for k in picks]
+    return [Contact(p_OC=p0.copy(), n_OC=n0.copy(), link=link)]

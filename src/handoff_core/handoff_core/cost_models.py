@@ -244,8 +244,10 @@ class ReceiverCostModel(HanderCostModel):
     States map to receiver grasps through `space`; `feasible` rejects states
     where a receiver surface sample is inside the object, or a sample of one
     gripper is within `clearance` [m] of the other (receiver samples vs the
-    hander's primitives and the hander's samples vs the receiver's primitives).
-    `target_angle` is G of eq 3.8 [rad]; `weights` and `vertex_k` as for C_h.
+    hander's primitives and the hander's samples vs the receiver's primitives);
+    with `avoid_hander` False only the object counts (the pair terms of C_r remain,
+    weighted by k_dg, k_ag). `target_angle` is G of eq 3.8 [rad]; `weights` and
+    `vertex_k` as for C_h.
     """
 
     def __init__(
@@ -260,10 +262,12 @@ class ReceiverCostModel(HanderCostModel):
         target_angle: float,
         clearance: float,
         backend: str = "compiled",
+        avoid_hander: bool = True,
     ) -> None:
         super().__init__(obj, gripper, space, weights, vertex_k, backend=backend)
         self.hander, self.target_angle = hander, float(target_angle)
         self.clearance = float(clearance)
+        self.avoid_hander = bool(avoid_hander)
         self.n_feasible = 0  # feasible states evaluated so far
 
     def collides(self, X_OG: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -281,6 +285,8 @@ class ReceiverCostModel(HanderCostModel):
             p_O = transform_points(X_OG, self.gripper.surface_points(q))  # (B, ns, 3)
             bad = np.zeros(p_O.shape[0], dtype=bool)
             self.mark_inside_object(p_O, bad)
+        if not self.avoid_hander:  # the object alone (`ReceiverParams.avoid_hander`)
+            return bad
         ns = p_O.shape[1]
         # receiver samples near the hander gripper
         ok = np.flatnonzero(~bad)

@@ -46,3 +46,7 @@ class DeadlineExceededError(PlanningError):
         self.stage = stage
         self.fraction = fraction
         self.best = best
+
+
+class ExecutionCancelledError(HandoffError):
+    """An executed handoff was cancelled (e.g. its ROS goal): it stops where it is."""

@@ -81,12 +81,16 @@ def search_pre_grasps(
     check_fn: CheckFn | None = None,
     check_interval: int = 500,
     avoid_radius: float = 0.1,
+    initial: np.ndarray | None = None,
+    schedule: Schedule | None = None,
 ) -> AnnealResult:
     """VFSR annealing of `cost` with the budget, chains and seed of `params`.
 
     Keeps max(pool, K) distinct states; `check_fn` is the avoid-list check
-    (§3.2.2, the hander's IK) every `check_interval` iterations within
-    `avoid_radius`; progress is reported as `stage`.
+    (§3.2.2, the hander's IK; the receiver's in a re-plan) every `check_interval`
+    iterations within `avoid_radius`; progress is reported as `stage`. A warm start
+    gives `initial` states (M, D) of the first M chains (at most n_chains; the others
+    start at random) and usually a cooler `schedule` (default: `Schedule()`).
     """
     space = cost.space
     return anneal(
@@ -95,7 +99,8 @@ def search_pre_grasps(
         n_iterations=params.n_iterations,
         seed=params.seed,
         n_chains=params.n_chains,
-        schedule=Schedule(),
+        schedule=schedule or Schedule(),
+        initial=initial,
         check_fn=check_fn,
         check_interval=check_interval,
         avoid_radius=avoid_radius,
@@ -200,6 +205,11 @@ def score_grasp(grasp: GraspResult, gws: GwsParams, torque_scale: float) -> None
         )
         grasp.epsilon, grasp.volume = quality.epsilon, quality.volume
     grasp.quality = float(normalized_quality(grasp.epsilon, grasp.volume, gws))
+
+
+def ik_check(_i: int, grasp: GraspResult, _depth: float) -> Rejection | None:
+    """NO_IK when no arm configuration reaches the grasp (a `Check`)."""
+    return None if grasp.ik_feasible else Rejection(RejectionCode.NO_IK, "no IK solution")
 
 
 def force_closure(grasp: GraspResult) -> Rejection | None:

@@ -49,6 +49,13 @@ def finger_reach(gripper: GripperModel) -> float:
     return float(max(np.max(p[:, 2]), MIN_REACH))
 
 
+def palm_surface(gripper: GripperModel) -> float:
+    """How far the palm link's own geometry reaches beyond G along +z [m] (0 when G lies
+    on the palm surface, as for the KG-3)."""
+    p = gripper.link_surface_points(gripper.q_open, gripper.palm_link)
+    return float(max(np.max(p[:, 2]), 0.0)) if len(p) else 0.0
+
+
 class GraspStateSpace:
     """The map between normalized annealing states and grasps of one object and gripper.
 
@@ -101,8 +108,14 @@ class GraspStateSpace:
 
     @classmethod
     def for_grasp(cls, obj: object, gripper: GripperModel) -> GraspStateSpace:
-        """The space of `gripper` around `obj`: its eigengrasps, `finger_reach` as reach."""
-        return cls.for_object(obj, gripper.eigengrasps.shape[0], reach=finger_reach(gripper))
+        """The space of `gripper` around `obj`: its eigengrasps, `finger_reach` as reach;
+        standoffs start at `palm_surface` when the palm reaches beyond G (a URDF hand whose
+        palm link frame, taken as G, lies behind its palm surface)."""
+        space = cls.for_object(obj, gripper.eigengrasps.shape[0], reach=finger_reach(gripper))
+        top = palm_surface(gripper)
+        if 0.0 < top < space.delta_max:
+            space.delta_min = top
+        return space
 
     @property
     def dimension(self) -> int:

@@ -12,6 +12,8 @@ radians.
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
@@ -70,6 +72,14 @@ class GripperModel(GripperDescription):
     @property
     def n_contacts(self) -> int:
         return len(self.contact_names)
+
+    @property
+    def reach(self) -> float:
+        """How wide an object the gripper can take [m]: the largest distance between the two
+        virtual contacts of an opposition pair (eq 3.5) in the open posture q_open."""
+        p, _ = self.virtual_contacts(self.q_open)
+        a, b = self.opposition_pairs[:, 0], self.opposition_pairs[:, 1]
+        return float(np.linalg.norm(p[a] - p[b], axis=1).max())
 
     def joint_positions(self, amplitudes: np.ndarray) -> np.ndarray:
         """Eigengrasp amplitudes `(N, ne)` or `(ne,)` in [0, 1] to joint positions [rad] (§3.5).
@@ -166,3 +176,19 @@ def load_gripper(path: str | Path) -> GripperModel:
     Raises GripperError naming the file and the offending field.
     """
     return GripperModel.from_description(read_gripper_description(path))
+
+
+@functools.lru_cache(maxsize=32)
+def _reach(path: Path) -> tuple[str, float]:
+    gripper = load_gripper(path)
+    return gripper.name, gripper.reach
+
+
+def reaches_of(grippers: Mapping[str, str | Path]) -> dict[str, float]:
+    """`GripperModel.reach` [m] of gripper description files by label ("<label> <name>"
+    -> reach), for `objects.check_reach`; each file is read once per process."""
+    out = {}
+    for label, path in grippers.items():
+        name, reach = _reach(Path(path).resolve())
+        out[f"{label} {name}"] = reach
+    return out

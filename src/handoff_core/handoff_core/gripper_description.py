@@ -2,8 +2,11 @@
 
 A description names a fixed palm (whose frame IS the palm frame G: origin at the
 centre of the palm surface, +z out of the palm along the approach, +x from the thumb
-side towards the opposing fingers) and fingers made of revolute joints; every link
-carries box/cylinder primitives. It also gives the virtual contacts (§3.2.1), the
+side towards the opposing fingers) and fingers made of revolute or prismatic joints;
+every link carries box/cylinder primitives (and, from a URDF, meshes). A description
+either lists all of this itself (`config/grippers/kg3.yaml`) or names a URDF and says
+which of its links and joints make the gripper (`gripper_urdf.py`: the virtual contacts
+are then generated from the pad links' geometry). It also gives the virtual contacts (§3.2.1), the
 opposition pairs (eq 3.5), the open posture and the eigengrasps (§3.5), the
 under-actuated closing behaviour and physical figures. `read_gripper_description`
 raises GripperError naming the file and the offending field; `gripper.load_gripper`
@@ -23,6 +26,8 @@ from handoff_core.description_fields import FieldReader, read_yaml_mapping
 from handoff_core.errors import GripperError
 
 SHAPE_KINDS = ("box", "cylinder")
+"""Primitive kinds a description file may type in."""
+JOINT_KINDS = ("revolute", "prismatic")
 
 
 @dataclass(frozen=True)
@@ -40,28 +45,35 @@ class Shape:
 
     `size` is `(sx, sy, sz)` full side lengths [m] for a box and `(radius, length)` [m]
     for a cylinder (axis along the shape's z, centred, URDF convention). `X_LS` (4, 4)
-    is the pose of the shape frame S in the link frame L.
+    is the pose of the shape frame S in the link frame L. A "mesh" shape (from a URDF)
+    has `mesh`, a closed trimesh in S [m] (scaled), `size` its bounding-box extents, and
+    the file it came from with the scale applied to it.
     """
 
     link: str
     kind: str
     size: np.ndarray
     X_LS: np.ndarray
+    mesh: Any = None
+    mesh_file: str | None = None  # the mesh's file (absolute) and its URDF scale (3,)
+    mesh_scale: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
 class JointSpec:
-    """A revolute finger joint: `X_PJ` is its pose in the parent link frame at q = 0."""
+    """A revolute or prismatic finger joint: `X_PJ` is its pose in the parent link frame at
+    q = 0; q turns about `axis` [rad] (revolute) or slides along it [m] (prismatic)."""
 
     name: str
     parent: str
     child: str
     X_PJ: np.ndarray
     axis: np.ndarray  # unit vector in the joint frame
-    lower: float  # [rad]
-    upper: float  # [rad]
-    velocity: float  # [rad/s]
-    effort: float  # [N m]
+    lower: float  # [rad] or [m]
+    upper: float  # [rad] or [m]
+    velocity: float  # [rad/s] or [m/s]
+    effort: float  # [N m] or [N]
+    kind: str = "revolute"
 
 
 @dataclass(frozen=True)
@@ -75,19 +87,30 @@ class LinkSpec:
 
 @dataclass(frozen=True)
 class Underactuation:
-    """Closing behaviour of under-actuated two-phalanx fingers (for `closing.py` / simulation).
+    """How each finger closes (for `closing.py` / simulation): one motor per finger.
 
-    One motor per finger drives `proximal[f]`; while no phalanx touches anything the
-    passive `distal[f]` joint moves `free_coupling[f]` rad per rad of proximal travel;
-    once the proximal link is stopped by a contact the distal joint keeps closing at
-    the motor rate until it is stopped too or reaches its limit. `step` [rad] is the
-    proximal increment of one simulated closing step.
+    The motor drives `proximal[f]` towards `direction[f]` (+1: increasing q, -1:
+    decreasing); `distal[f]` (-1: none, a one-joint finger such as a parallel jaw's)
+    moves `free_coupling[f]` per unit of proximal travel. Under-actuated fingers
+    (`adaptive[f]`, the KG-3's) keep closing the distal joint at the motor rate once the
+    proximal link is stopped by a contact, until it is stopped too or at its limit; rigid
+    ones stop at the first contact. `step` [rad or m] is the proximal increment of one
+    simulated closing step.
     """
 
     step: float
     proximal: np.ndarray
     distal: np.ndarray
     free_coupling: np.ndarray
+    adaptive: np.ndarray | None = None
+    direction: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        n = len(self.proximal)
+        if self.adaptive is None:
+            object.__setattr__(self, "adaptive", np.asarray(self.distal) >= 0)
+        if self.direction is None:
+            object.__setattr__(self, "direction", np.ones(n))
 
 
 @dataclass(eq=False)
@@ -103,7 +126,11 @@ class GripperDescription:
       with pad normals `n_LC` (nc, 3) in their link frames, and the `opposition_pairs`
       (P, 2) of eq 3.5;
     - `underactuation`, and the physical figures `friction` [-], `grip_force` [N],
-      `payload` [kg].
+      `payload` [kg];
+    - `patch_contacts`: a link touching the object over an area (a parallel jaw's flat
+      pad on a flat face) gives the corners of that patch as contacts instead of one
+      point (`closing.FingerCloser.contacts`), as two point contacts alone can never
+      be in force closure.
     """
 
     name: str
@@ -128,15 +155,21 @@ class GripperDescription:
     friction: float
     grip_force: float
     payload: float
+    patch_contacts: bool = False
 
 
 def read_gripper_description(path: str | Path) -> GripperDescription:
-    """Read and validate a gripper description file (see `config/grippers/kg3.yaml`).
+    """Read and validate a gripper description file (see `config/grippers/kg3.yaml`; one
+    with a `urdf` field is read by `gripper_urdf.read_urdf_gripper`).
 
     Raises GripperError naming the file and the offending field.
     """
     path = Path(path)
     doc = read_yaml_mapping(path, GripperError, "gripper description")
+    if "urdf" in doc:
+        from handoff_core.gripper_urdf import read_urdf_gripper
+
+        return read_urdf_gripper(path, doc)
     return _Parser(path).build(doc)
 
 

@@ -1,4 +1,4 @@
-"""Geometry of a gripper's box/cylinder primitives: signed distance, hull vertices, clearance.
+"""Geometry of a gripper's shapes (boxes, cylinders, meshes): signed distance, hull, clearance.
 
 Every query takes the primitives' poses, so one table serves any configuration:
 `X_GS` (S, 4, 4) for one gripper configuration (`GripperModel.shape_poses`) or
@@ -6,14 +6,20 @@ Every query takes the primitives' poses, so one table serves any configuration:
 (`GripperModel.placed_shape_poses`). A box's size is its full side lengths, a
 cylinder's (radius, length) with its axis along the shape frame's z [m].
 
-- `signed_distance`: exact for the union of the primitives (minimum over shapes), < 0
-  inside;
-- `hull_points`: the vertices of every primitive (cylinders as 16-gon rims), whose
-  convex hull is the gripper's hull of §3.3.2;
+- `signed_distance`: exact for the union of the shapes (minimum over shapes), < 0
+  inside; a mesh shape (a URDF link's collision mesh) by the exact closest-face query
+  of `objects._MeshField`;
+- `hull_points`: the vertices of every primitive (cylinders as 16-gon rims, meshes their
+  vertices), whose convex hull is the gripper's hull of §3.3.2;
 - `inside` / `near` / `any_near`: batched "within a clearance c" tests, each
   primitive inflated by c (a box grown by c per side; a cylinder with radius and half
   length grown by c). For c = 0 this is exactly `signed_distance < 0`; for c > 0 it
-  is conservative (the inflated box's corners reach up to sqrt(3) c).
+  is conservative (the inflated box's corners reach up to sqrt(3) c). A mesh shape is
+  tested as its bounding box (conservative: a point in the box but outside the mesh
+  counts as inside).
+
+A mesh shape's frame in these tables is its bounding box's centre (`Primitives.X_LS`
+composes the shift), so that the box tests need no offset.
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ import math
 import numpy as np
 
 from handoff_core.gripper_description import Shape
+from handoff_core.transforms import make_pose
 
 HULL_RIM_VERTICES = 16
 """Vertices of each cylinder cap in the hull (§3.3.2)."""
@@ -61,14 +68,29 @@ class Primitives:
     """The primitives of one gripper as arrays, for the queries of the module docstring.
 
     `shapes` in description order; `link_names` the gripper's links (palm first).
-    `shape_link (S,)` indexes each shape's link, `X_LS (S, 4, 4)` its pose in the link.
+    `shape_link (S,)` indexes each shape's link, `X_LS (S, 4, 4)` its pose in the link
+    (a mesh's: its bounding-box centre, see the module docstring).
     """
 
     def __init__(self, shapes: list[Shape], link_names: list[str]) -> None:
+        from handoff_core.objects import _MeshField  # the exact mesh query, shared
+
         link_index = {name: i for i, name in enumerate(link_names)}
         self.shape_link = np.array([link_index[s.link] for s in shapes], dtype=np.intp)
-        self.X_LS = np.array([s.X_LS for s in shapes]).reshape(-1, 4, 4)
+        centre = [
+            np.asarray(s.mesh.bounds, dtype=float).mean(axis=0) if s.kind == "mesh" else None
+            for s in shapes
+        ]
+        self.X_LS = np.array(
+            [
+                s.X_LS if c is None else s.X_LS @ make_pose(np.eye(3), c)
+                for s, c in zip(shapes, centre, strict=True)
+            ]
+        ).reshape(-1, 4, 4)
         kinds = np.array([s.kind for s in shapes])
+        self.mesh_idx = np.flatnonzero(kinds == "mesh")
+        centred = {i: shapes[i].mesh.copy().apply_translation(-centre[i]) for i in self.mesh_idx}
+        self.mesh_field = {i: _MeshField(m) for i, m in centred.items()}
         self.box_idx = np.flatnonzero(kinds == "box")
         self.cyl_idx = np.flatnonzero(kinds == "cylinder")
         self.box_half = np.array([shapes[i].size / 2 for i in self.box_idx]).reshape(-1, 3)
@@ -82,7 +104,10 @@ class Primitives:
             ],
             dtype=float,
         ).reshape(-1, 3)
-        hull = [(i, hull_vertices(s.kind, s.size)) for i, s in enumerate(shapes)]
+        hull = [
+            (i, np.asarray(centred[i].vertices) if i in centred else hull_vertices(s.kind, s.size))
+            for i, s in enumerate(shapes)
+        ]
         self.hull_shape = np.concatenate([np.full(len(v), i) for i, v in hull]).astype(np.intp)
         self.hull_p_S = np.concatenate([v for _, v in hull])
 
@@ -101,6 +126,9 @@ class Primitives:
             p_S = (p[None, :, :] - t[c, None, :]) @ R[c]
             sd = cylinder_sdf(p_S, self.cyl_radius[:, None], self.cyl_half_length[:, None])
             d = np.minimum(d, sd.min(axis=0))
+        for i in self.mesh_idx:
+            p_S = (p - t[i]) @ R[i]
+            d = np.minimum(d, self.mesh_field[i].query(np.ascontiguousarray(p_S))[2])
         return d
 
     def hull_points(self, X_GS: np.ndarray) -> np.ndarray:

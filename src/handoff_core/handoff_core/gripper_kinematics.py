@@ -1,9 +1,11 @@
 """Batched forward kinematics of a gripper's finger tree as constant tables.
 
 A revolute joint transform is affine in (1, sin q, cos q): X_PC(q) = C0 + sin(q) C1 +
-cos(q) C2 with constant 4x4 C_k (Rodrigues' formula, R = I + sin q K + (1 - cos q) K^2).
-The pose of a link at depth D is therefore a fixed linear combination of the 3^D
-monomials built from the (1, sin, cos) of the joints on its chain. All constants (link
+cos(q) C2 with constant 4x4 C_k (Rodrigues' formula, R = I + sin q K + (1 - cos q) K^2);
+a prismatic one is affine in (1, q): X_PC(q) = C0 + q C3, C3 the translation along
+its axis. The pose of a link at depth D is therefore a fixed linear combination of
+the monomials (at most 3^D) built from the (1, sin, cos, q) of the joints on its
+chain. All constants (link
 poses, virtual contact points and normals, surface samples) are folded into small
 matrices at load time, so a batch evaluation is one outer product and one BLAS matrix
 product. This is thesis §3.2.1's "virtual contact points" machinery (Ciocarlie et al.)
@@ -26,7 +28,8 @@ def _skew(a: np.ndarray) -> np.ndarray:
 class KinematicsTables:
     """Constant tables of the monomial forward kinematics (see the module docstring).
 
-    The table U of one configuration is [1, sin q_0 .. sin q_{nj-1}, cos q_0 .. cos q_{nj-1}].
+    The table U of one configuration is [1, sin q_0 .. sin q_{nj-1}, cos q_0 .. cos q_{nj-1},
+    q_0 .. q_{nj-1}] (the last block for prismatic joints).
     A monomial is a product of D entries of U (index 0 pads shallow chains); every link
     pose, contact and surface sample is a constant linear map of the unique monomials.
     """
@@ -53,26 +56,29 @@ class KinematicsTables:
             chains.append(chain[::-1])
         depth = max(1, max(len(c) for c in chains))
 
-        # Factor m of joint j: m = 0 -> constant 1 (U column 0), 1 -> sin (1 + j), 2 -> cos.
-        C = np.zeros((nj, 3, 4, 4))
+        # Factors of joint j as (U column, matrix): 1 (column 0), sin (1 + j), cos
+        # (1 + nj + j) for a revolute joint; 1 and q (1 + 2 nj + j) for a prismatic one.
+        factors: list[list[tuple[int, np.ndarray]]] = []
         for j, jt in enumerate(joints):
+            if jt.kind == "prismatic":
+                slide = np.zeros((4, 4))
+                slide[:3, 3] = jt.axis
+                factors.append([(0, jt.X_PJ), (1 + 2 * nj + j, jt.X_PJ @ slide)])
+                continue
             K = _skew(jt.axis)
             E = np.zeros((3, 4, 4))
             E[0, :3, :3] = np.eye(3) + K @ K
             E[0, 3, 3] = 1.0
             E[1, :3, :3] = K
             E[2, :3, :3] = -K @ K
-            C[j] = jt.X_PJ @ E
+            columns = (0, 1 + j, 1 + nj + j)
+            factors.append([(columns[m], jt.X_PJ @ E[m]) for m in range(3)])
         mono: dict[tuple[int, ...], int] = {}
         terms: list[list[tuple[int, np.ndarray]]] = []
         for chain in chains:
             acc: list[tuple[tuple[int, ...], np.ndarray]] = [((), np.eye(4))]
             for j in chain:
-                acc = [
-                    ((*key, (0, 1 + j, 1 + nj + j)[m]), X @ C[j, m])
-                    for key, X in acc
-                    for m in range(3)
-                ]
+                acc = [((*key, col), X @ F) for key, X in acc for col, F in factors[j]]
             link_terms = []
             for key, X in acc:
                 cols = tuple(sorted(c for c in key if c)) or (0,)
@@ -100,7 +106,7 @@ class KinematicsTables:
         # Surface samples, grouped by link so `link_surface_points` is a column slice.
         per_link: list[list[np.ndarray]] = [[] for _ in range(nl)]
         for s, sh in enumerate(shapes):
-            P_S = primitive_surface_samples(sh.kind, sh.size, spacing[s])
+            P_S = primitive_surface_samples(sh.kind, sh.size, spacing[s], sh.mesh)
             per_link[link_index[sh.link]].append(P_S @ sh.X_LS[:3, :3].T + sh.X_LS[:3, 3])
         blocks = [np.concatenate(b) if b else np.zeros((0, 3)) for b in per_link]
         counts = np.array([len(b) for b in blocks])
@@ -112,12 +118,13 @@ class KinematicsTables:
         self.W_surface = Ws.reshape(nmono, -1)
 
     def monomials(self, q: np.ndarray, cols: np.ndarray | None = None) -> np.ndarray:
-        """Monomials of the (1, sin, cos) table for a batch q `(N, nj)`: `(N, n_mono)`."""
+        """Monomials of the (1, sin, cos, q) table for a batch q `(N, nj)`: `(N, n_mono)`."""
         n, nj = q.shape[0], self.nj
-        U = np.empty((n, 2 * nj + 1))
+        U = np.empty((n, 3 * nj + 1))
         U[:, 0] = 1.0
         np.sin(q, out=U[:, 1 : nj + 1])
-        np.cos(q, out=U[:, nj + 1 :])
+        np.cos(q, out=U[:, nj + 1 : 2 * nj + 1])
+        U[:, 2 * nj + 1 :] = q
         cols = self.mono_cols if cols is None else cols
         B = U.take(cols[:, 0], axis=1)
         for d in range(1, cols.shape[1]):

@@ -33,6 +33,7 @@ from handoff_core.grasp_search import (
     Rejection,
     ScoredGrasps,
     close_and_score,
+    ik_check,
     search_pre_grasps,
     search_until_k,
 )
@@ -153,7 +154,7 @@ class HanderPlanner:
                 table_O=table_O,
                 arm=None if self.arm is None else arm_joints,
                 arm_joint_names=[] if self.arm is None else list(self.arm.joint_names),
-                checks=[self._penetration_check, _ik_check],
+                checks=[self._penetration_check, ik_check],
             )
             n_closed += scored.n_closed
             timing["closing_and_gws"] += time.perf_counter() - t
@@ -205,8 +206,3 @@ class HanderPlanner:
             return None
         text = f"gripper penetrates the object by {1e3 * depth:.1f} mm"
         return Rejection(RejectionCode.PENETRATES_OBJECT, text)
-
-
-def _ik_check(_i: int, grasp: GraspResult, _depth: float) -> Rejection | None:
-    """NO_IK when no arm configuration reaches the grasp."""
-    return None if grasp.ik_feasible else Rejection(RejectionCode.NO_IK, "no IK solution")

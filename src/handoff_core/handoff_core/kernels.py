@@ -89,12 +89,13 @@ def _pose(s, half, clen, dmin, dmax, lateral, X):
 
 @njit(cache=True)
 def _monomials(q, cols, U, mono):
-    """The (1, sin q, cos q) monomials of one configuration (KinematicsTables.monomials)."""
+    """The (1, sin q, cos q, q) monomials of one configuration (KinematicsTables.monomials)."""
     nj = q.shape[0]
     U[0] = 1.0
     for j in range(nj):
         U[1 + j] = math.sin(q[j])
         U[1 + nj + j] = math.cos(q[j])
+        U[1 + 2 * nj + j] = q[j]
     for k in range(cols.shape[0]):
         v = U[cols[k, 0]]
         for d in range(1, cols.shape[1]):
@@ -129,7 +130,7 @@ def grasp_contacts(
     q = np.empty((B, nj))
     p_O = np.empty((B, nc, 3))
     n_O = np.empty((B, nc, 3))
-    U = np.empty(2 * nj + 1)
+    U = np.empty(3 * nj + 1)
     mono = np.empty(cols.shape[0])
     g = np.empty(6 * nc)
     for b in range(B):
@@ -470,7 +471,7 @@ def surface_points(X, q, cols, indptr, rows, vals):
     B, nj = q.shape
     ns = (indptr.shape[0] - 1) // 3
     out = np.empty((B, ns, 3))
-    U = np.empty(2 * nj + 1)
+    U = np.empty(3 * nj + 1)
     mono = np.empty(cols.shape[0])
     g = np.empty(3 * ns)
     for b in range(B):
@@ -532,7 +533,7 @@ def collisions(
     B, nj = q.shape
     ns = (indptr.shape[0] - 1) // 3
     bad = np.zeros(B, dtype=np.bool_)
-    U = np.empty(2 * nj + 1)
+    U = np.empty(3 * nj + 1)
     mono = np.empty(cols.shape[0])
     g = np.empty(3 * ns)
     r2 = radius * radius

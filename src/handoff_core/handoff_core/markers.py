@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -25,7 +26,12 @@ from handoff_core.errors import GripperError
 from handoff_core.gripper import GripperModel
 from handoff_core.objects import GraspObject
 
+if TYPE_CHECKING:
+    from handoff_core.execution.placement import Placement
+
 OBJECT_NAMESPACE = "object"
+HANDOFF_POSE_NAMESPACE = "handoff_pose"
+PLACEMENT_NAMESPACE = "placement_scores"
 
 
 @dataclass(frozen=True)
@@ -125,12 +131,13 @@ def gripper_markers(
     namespace = f"{placed.role}/rank_{placed.rank}"
     out = []
     for i, (shape, X) in enumerate(zip(gripper.shapes, X_GS, strict=True)):
-        if shape.kind == "box":
-            scale = np.asarray(shape.size, dtype=float)
+        kind = shape.kind
+        if kind in ("box", "mesh"):  # a mesh link as its bounding box (shape_poses: centred)
+            kind, scale = "box", np.asarray(shape.size, dtype=float)
         else:
             radius, length = (float(v) for v in shape.size)
             scale = np.array([2.0 * radius, 2.0 * radius, length])
-        out.append(ShapeMarker(namespace, first_id + i, shape.kind, X_FG @ X, scale, color))
+        out.append(ShapeMarker(namespace, first_id + i, kind, X_FG @ X, scale, color))
     return out
 
 
@@ -153,3 +160,53 @@ def plan_markers(
         color = table[p.role] if p.rank <= 1 else table[p.role].faded(fade)
         shapes += gripper_markers(p, X_FO, color)
     return object_marker(obj, X_FO), shapes
+
+
+PLACEMENT_COLOR = Rgba(0.2, 0.8, 0.3)
+"""Colour of the chosen handoff pose and of the candidates' score bars (green)."""
+BAR_RADIUS = 0.01
+"""Radius [m] of a candidate's score bar."""
+BAR_PER_SCORE = 0.1
+"""Height [m] of a score bar per unit of placement score."""
+
+
+def placement_markers(
+    obj: GraspObject,
+    placement: Placement,
+    X_FW: np.ndarray | None = None,
+    color: Rgba = PLACEMENT_COLOR,
+    fade: float = 0.4,
+) -> tuple[MeshMarker, list[ShapeMarker]]:
+    """The chosen handoff pose and the scores of the candidates (`execution.placement`).
+
+    The object's mesh at the chosen pose X_FO = X_FW X_WO (namespace "handoff_pose"), and
+    per candidate position with a positive score, the best over its wrist rotations, a
+    vertical cylinder standing on it `BAR_PER_SCORE` [m] tall per unit of score
+    (namespace "placement_scores"; the chosen pose's opaque, the others with alpha
+    `fade`). `X_FW` (4, 4): the display frame in W (default: W itself).
+    """
+    X_FW = np.eye(4) if X_FW is None else np.asarray(X_FW, dtype=float)
+    best: dict[bytes, object] = {}
+    for c in placement.candidates:
+        key = np.round(c.X_WO[:3, 3], 6).tobytes()
+        if c.score > 0 and (key not in best or c.score > best[key].score):
+            best[key] = c
+    chosen = np.round(placement.best.X_WO[:3, 3], 6).tobytes()
+    bars = []
+    for i, (key, c) in enumerate(best.items()):
+        height = BAR_PER_SCORE * c.score
+        X_WS = np.eye(4)
+        X_WS[:3, 3] = c.X_WO[:3, 3] + [0.0, 0.0, 0.5 * height]
+        bars.append(
+            ShapeMarker(
+                PLACEMENT_NAMESPACE,
+                i,
+                "cylinder",
+                X_FW @ X_WS,
+                np.array([2.0 * BAR_RADIUS, 2.0 * BAR_RADIUS, height]),
+                color if key == chosen else color.faded(fade),
+            )
+        )
+    mesh = object_marker(obj, X_FW @ placement.best.X_WO, color.faded(0.8))
+    mesh = MeshMarker(HANDOFF_POSE_NAMESPACE, 0, mesh.X_FM, mesh.triangles, mesh.color)
+    return mesh, bars

@@ -6,8 +6,10 @@ one of its `roots` directories, and at most `max_file_bytes` long; any other pat
 refused with the reason (outside the roots, through a symlink or a ``..`` escape, not a
 regular file, too large). Relative paths are looked up under each root in turn. Inline
 meshes are limited to `max_faces` triangles and `max_vertices` vertices before any
-processing. The default roots are the configuration directory (`paths.config_dir`) and
-the user's data directory, ``$XDG_DATA_HOME/handoff`` or ``~/.local/share/handoff``.
+processing; a mesh read from a file to `max_faces` triangles once read, before any
+repair (`objects.load_object(..., max_faces=)`). The default roots are the configuration
+directory (`paths.config_dir`) and the user's data directory,
+``$XDG_DATA_HOME/handoff`` or ``~/.local/share/handoff``.
 
 The `handoff` CLI opens the files its own user names and applies no policy.
 """
@@ -21,13 +23,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from handoff_core import objects
 from handoff_core.errors import HandoffError, ObjectError
 from handoff_core.paths import config_dir
 
 DEFAULT_MAX_FILE_BYTES = 64 * 1024 * 1024
 """Largest mesh file a node reads [bytes] (64 MiB: ~1.3 million binary STL triangles)."""
-DEFAULT_MAX_FACES = 200_000
-"""Largest inline mesh, in triangles (the heuristics' hash grid stays below ~1 s to build)."""
+DEFAULT_MAX_FACES = objects.DEFAULT_MAX_FACES
+"""Largest mesh, inline or read from a file, in triangles (the heuristics' hash grid stays
+below ~1 s to build; a repair stays within seconds)."""
 DEFAULT_MAX_VERTICES = 200_000
 """Largest inline mesh, in vertices."""
 

@@ -16,6 +16,14 @@ queries are vectorised:
   instead (`MeshSdf`, `GraspObject.fast_closest_points`), within a voxel of the exact
   answer at the cost of a primitive's query.
 
+Any mesh is accepted that can be grasped (issue 11): one that is not watertight is
+repaired first (`mesh_repair`: holes filled, else its convex hull or a voxel remesh) and
+the repair is named in `GraspObject.repair`; one whose size suggests the wrong unit
+(largest extent over `UNIT_WARN_EXTENTS[1]` or under `UNIT_WARN_EXTENTS[0]`) is kept as
+given with a warning naming the mesh scale (`GraspObject.warnings`). Refused: an empty
+mesh, one over the face limit, a degenerate one (no volume), and (`check_reach`) one
+wider than every gripper's reach.
+
 All lengths are metres, all points are expressed in the object frame O.
 """
 
@@ -32,6 +40,7 @@ from scipy.spatial import cKDTree
 
 from handoff_core import kernels
 from handoff_core.errors import ObjectError
+from handoff_core.mesh_repair import Repair, check_solid, fix_normals, repair_mesh, volume
 
 KNOWN_OBJECT_IDS = (
     "small_box",
@@ -56,6 +65,10 @@ SDF_CELL_RANGE = (5e-4, 5e-3)
 """Smallest and largest voxel edge of `MeshSdf` [m]."""
 SDF_PAD_CELLS = 4
 """Voxels of `MeshSdf` beyond the bounding box on every side."""
+UNIT_WARN_EXTENTS = (0.005, 2.0)
+"""A mesh whose largest extent [m] lies outside this range is probably in another unit."""
+DEFAULT_MAX_FACES = 200_000
+"""Default face limit of a mesh object (`load_object`, `object_from_mesh`, `mesh_policy`)."""
 
 # Table 5.1 in metres: boxes as extents along (x, y, z) = (length, width, height).
 _BOXES = {
@@ -105,12 +118,24 @@ class GraspObject:
     Build it with `load_object` or `object_from_mesh`. Attributes:
     name; mesh (`trimesh.Trimesh` in O); vertices `(V, 3)` [m]; characteristic_length,
     the largest vertex distance from O's origin [m] (the GWS torque scale);
-    half_extents `(3,)` and aabb_center `(3,)` of the axis-aligned bounding box [m].
+    half_extents `(3,)` and aabb_center `(3,)` of the axis-aligned bounding box [m];
+    repair, the `mesh_repair.Repair` that closed the given mesh (None: it was closed);
+    warnings, texts for people (a suspicious size).
     """
 
-    def __init__(self, name: str, mesh: trimesh.Trimesh, _shape: _Shape | None = None):
+    def __init__(
+        self,
+        name: str,
+        mesh: trimesh.Trimesh,
+        _shape: _Shape | None = None,
+        *,
+        repair: Repair | None = None,
+        warnings: tuple[str, ...] = (),
+    ):
         self.name = name
         self.mesh = mesh
+        self.repair = repair
+        self.warnings = tuple(warnings)
         self.vertices = np.asarray(mesh.vertices, dtype=float)
         lo, hi = mesh.bounds
         self.half_extents = 0.5 * (hi - lo)
@@ -120,6 +145,33 @@ class GraspObject:
         self._vertex_tree = cKDTree(self.vertices)
         self._kernel_shape: KernelShape | None = None
         self._vertex_grids: dict[int, VertexGrid] = {}
+        self._min_width: float | None = None
+
+    @property
+    def notes(self) -> list[str]:
+        """The repair and the warnings as sentences for a response message (may be empty)."""
+        repaired = [f"mesh repaired: {self.repair}"] if self.repair is not None else []
+        return repaired + [f"warning: {w}; planned as given" for w in self.warnings]
+
+    def notes_dict(self) -> dict:
+        """The repair and warnings for JSON: {"repair": {"method", "detail"} | None,
+        "warnings": [...]}."""
+        repair = None
+        if self.repair is not None:
+            repair = {"method": self.repair.method, "detail": self.repair.detail}
+        return {"repair": repair, "warnings": list(self.warnings)}
+
+    @property
+    def min_width(self) -> float:
+        """The object's smallest width [m]: the least extent of its vertices along the
+        normals of their convex hull's facets (exact for boxes and prisms, an upper bound
+        within a few percent for other shapes)."""
+        if self._min_width is None:
+            hull = trimesh.convex.convex_hull(self.vertices)
+            n = np.asarray(hull.face_normals, dtype=float)
+            along = self.vertices @ n.T
+            self._min_width = float((along.max(axis=0) - along.min(axis=0)).min())
+        return self._min_width
 
     def vertex_grid(self, k: int) -> VertexGrid | None:
         """The `VertexGrid` for c_v with k nearest vertices (None for meshes of at most
@@ -194,14 +246,16 @@ class GraspObject:
         return np.asarray(d, dtype=float).reshape(*q.shape[:-1], int(k))
 
 
-def load_object(spec: str | os.PathLike, scale: float = 1.0) -> GraspObject:
-    """A Table 5.1 object by id, or a watertight STL/OBJ/PLY mesh file.
+def load_object(
+    spec: str | os.PathLike, scale: float = 1.0, *, max_faces: int = DEFAULT_MAX_FACES
+) -> GraspObject:
+    """A Table 5.1 object by id, or an STL/OBJ/PLY mesh file (repaired if not watertight).
 
     Known objects are centred at O with z up: boxes have length, width, height along
     x, y, z; cylinders have their axis along z. A mesh file keeps
     its own frame as O; `scale` converts its units to metres (0.001 for millimetres).
     Raises ObjectError for an unknown id, a missing, unreadable, empty, non-finite or
-    non-watertight mesh.
+    degenerate mesh, or one of more than `max_faces` faces (see `object_from_mesh`).
     """
     if isinstance(spec, str) and spec in KNOWN_OBJECT_IDS:
         if scale != 1.0:
@@ -232,18 +286,30 @@ def load_object(spec: str | os.PathLike, scale: float = 1.0) -> GraspObject:
             f"object mesh {path} holds no triangle mesh (read {type(loaded).__name__})"
         )
     return object_from_mesh(
-        np.asarray(loaded.vertices, dtype=float) * scale, loaded.faces, path.stem, source=str(path)
+        np.asarray(loaded.vertices, dtype=float) * scale,
+        loaded.faces,
+        path.stem,
+        source=str(path),
+        max_faces=max_faces,
     )
 
 
 def object_from_mesh(
-    vertices: np.ndarray, faces: np.ndarray, name: str, *, source: str | None = None
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    name: str,
+    *,
+    source: str | None = None,
+    max_faces: int = DEFAULT_MAX_FACES,
 ) -> GraspObject:
     """A GraspObject from an inline mesh: `vertices (V, 3)` [m] in O, `faces (F, 3)` indices.
 
     The frame of the given vertices is O. Duplicate vertices are merged, degenerate
-    faces dropped and the winding made outward. Raises ObjectError for an empty,
-    non-finite, badly indexed or non-watertight mesh.
+    faces dropped and the winding made outward; a mesh that is then not watertight is
+    repaired (`mesh_repair.repair_mesh`, named in `GraspObject.repair`), and a size
+    outside `UNIT_WARN_EXTENTS` is kept with a warning. Raises ObjectError for an empty,
+    non-finite or badly indexed mesh, one of more than `max_faces` faces, and one with
+    no volume (flat, all faces degenerate).
     """
     where = source or f"'{name}'"
     if not isinstance(name, str) or not name:
@@ -272,19 +338,60 @@ def object_from_mesh(
         )
     if f.min() < 0 or f.max() >= len(v):
         raise ObjectError(f"object mesh {where}: face indices must lie in [0, {len(v) - 1}]")
+    if len(f) > max_faces:
+        raise ObjectError(
+            f"object mesh {where} has {len(f)} faces, more than the limit max_mesh_faces = "
+            f"{max_faces}"
+        )
     mesh = trimesh.Trimesh(v, f, process=True, validate=True)
     if len(mesh.faces) == 0:
         raise ObjectError(f"object mesh {where} is empty: all its faces are degenerate")
-    if not mesh.is_watertight:
-        open_edges = len(trimesh.grouping.group_rows(mesh.edges_sorted, require_count=1))
-        raise ObjectError(
-            f"object mesh {where} is not watertight ({open_edges} open edges, "
-            f"{len(mesh.faces)} faces): close its holes so inside and outside are defined"
-        )
-    trimesh.repair.fix_normals(mesh)
-    if not mesh.is_winding_consistent or mesh.volume <= 0:
-        raise ObjectError(f"object mesh {where} has inconsistent face winding or no volume")
-    return GraspObject(name, mesh)
+    repair = None
+    if mesh.is_watertight:
+        fix_normals(mesh)
+    if not (mesh.is_watertight and mesh.is_winding_consistent and volume(mesh) > 0):
+        try:
+            mesh, repair = repair_mesh(mesh)
+        except ObjectError as exc:
+            raise ObjectError(
+                f"object mesh {where} cannot be repaired to a closed solid: {exc}"
+            ) from None
+    check_solid(mesh, where)
+    return GraspObject(name, mesh, repair=repair, warnings=_unit_warnings(mesh, where))
+
+
+def _unit_warnings(mesh: trimesh.Trimesh, where: str) -> tuple[str, ...]:
+    """A warning when the mesh's largest extent is outside `UNIT_WARN_EXTENTS`."""
+    size = float(np.max(mesh.extents))
+    lo, hi = UNIT_WARN_EXTENTS
+    if lo <= size <= hi:
+        return ()
+    advice = (
+        "if it is in millimetres, set --mesh-scale 0.001"
+        if size > hi
+        else "if its unit is not the metre, set --mesh-scale"
+    )
+    return (
+        f"object mesh {where} is {size:.4g} m across, outside {lo:g}-{hi:g} m: {advice} "
+        "(metres per mesh unit; mesh_scale in a request)",
+    )
+
+
+def check_reach(obj: GraspObject, reaches: dict[str, float]) -> None:
+    """ObjectError when the object is wider than every gripper can open: its smallest
+    width (`GraspObject.min_width`) exceeds each gripper's reach [m] in `reaches`
+    (gripper name -> `GripperModel.reach`). Nothing is checked for an empty mapping."""
+    if not reaches:
+        return
+    width = obj.min_width
+    if width <= max(reaches.values()):
+        return
+    grippers = ", ".join(f"{name} {1000 * r:.0f} mm" for name, r in reaches.items())
+    hint = "".join(f"; {w}" for w in obj.warnings)
+    raise ObjectError(
+        f"object {obj.name} is {1000 * width:.0f} mm across at its narrowest, wider than "
+        f"any gripper opens ({grippers}): it cannot be grasped{hint}"
+    )
 
 
 def _as_points(p: np.ndarray, what: str) -> np.ndarray:

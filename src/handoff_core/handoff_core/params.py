@@ -26,6 +26,8 @@ from handoff_core.quality import HULL_PENALTY
 
 BACKENDS = ("compiled", "numpy")
 """Implementations of the annealer's costs (`cost_models.BACKENDS`)."""
+RANK_KEYS = ("Q_p", "q_h")
+"""Keys Algorithm 1 step 7 can rank the hander grasps by (`HanderParams.rank_by`)."""
 
 
 class Range(NamedTuple):
@@ -145,11 +147,23 @@ class HanderParams(SearchParams):
     - `ik_check_interval`: iterations between IK checks of a chain (§3.2.2, 500);
       `avoid_radius`: distance (normalized state units) within which a state of the
       avoid list makes a chain jump; `ik_restarts`: random restarts per IK query.
+    - `rank_by`: the key of Algorithm 1 step 7, "Q_p" (eq 3.10, the thesis) or "q_h"
+      (the hander's own GWS quality, as Ciocarlie et al.'s planner ranks: the baseline
+      and the `no-receiver-ranking` ablation of the evaluation).
     """
 
     ik_check_interval: int = 500
     avoid_radius: float = 0.1
     ik_restarts: int = 2
+    rank_by: str = "Q_p"
+
+    def validate(self) -> None:
+        """`SearchParams.validate`, and `rank_by` one of `RANK_KEYS`."""
+        super().validate()
+        if self.rank_by not in RANK_KEYS:
+            raise ParameterError(
+                "rank_by", f"rank_by must be one of {', '.join(RANK_KEYS)}, got {self.rank_by!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -165,6 +179,12 @@ class ReceiverParams(SearchParams):
       between the 2-3 cm surface samples.
     - `dense_spacing` [m] of the samples used to verify closed grasps, and
       `penetration_tolerance` [m] allowed between the two closed grippers.
+    - `hull_penalized`: apply H_q and H when the hulls intersect (§3.3.2; False: the
+      `no-hull-penalty` ablation, q_r,i = the grasp's own quality, C_f its cost).
+    - `avoid_hander`: the hander gripper is an obstacle of the search and of the
+      closing (False: the receiver is planned on the object alone, as Ciocarlie et al.'s
+      planner would, the baseline of the evaluation; the executive still checks the
+      motion and the sweeps against the hander).
     """
 
     pool: int = 24
@@ -174,3 +194,14 @@ class ReceiverParams(SearchParams):
     clearance: float = 0.005
     dense_spacing: float = 0.004
     penetration_tolerance: float = 0.001
+    hull_penalized: bool = True
+    avoid_hander: bool = True
+
+    def validate(self) -> None:
+        """`SearchParams.validate`, and the switches booleans."""
+        super().validate()
+        for name in ("hull_penalized", "avoid_hander"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParameterError(
+                    name, f"{name} must be True or False, got {getattr(self, name)!r}"
+                )

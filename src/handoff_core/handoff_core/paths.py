@@ -40,8 +40,27 @@ def config_dir() -> Path:
 
 
 def config_path(relative: str | os.PathLike[str]) -> Path:
-    """Resolve a path given relative to the configuration directory; absolute paths pass."""
+    """Resolve a path given relative to the configuration directory; absolute paths pass.
+
+    `package://<python package>/<path>` names a file that an installed Python package
+    ships (package data, e.g. pybullet_data's robots), found at run time.
+    """
+    text = os.fspath(relative)
+    if isinstance(text, str) and text.startswith("package://"):
+        return package_data_path(text)
     path = Path(relative)
     if path.is_absolute() or path.exists():
         return path
     return config_dir() / path
+
+
+def package_data_path(url: str) -> Path:
+    """The file `package://<python package>/<path>` inside that installed package;
+    HandoffError when the package is not installed."""
+    import importlib.util
+
+    package, _, rest = url[len("package://") :].partition("/")
+    spec = importlib.util.find_spec(package) if package.isidentifier() else None
+    if spec is None or not spec.submodule_search_locations:
+        raise HandoffError(f"{url}: Python package {package!r} is not installed")
+    return Path(next(iter(spec.submodule_search_locations))) / rest

@@ -1,4 +1,4 @@
-"""Surface samples of the box and cylinder primitives that grippers (and arms) are made of.
+"""Surface samples of the box, cylinder and mesh shapes that grippers (and arms) are made of.
 
 One sampler per primitive kind, used at two resolutions: the coarse collision samples
 of the annealer (`GripperModel.surface_points`, `surface_sample_spacing` of the
@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import trimesh
 
 
 def _grid(length: float, spacing: float) -> np.ndarray:
@@ -59,10 +60,22 @@ def cylinder_surface_samples(radius: float, length: float, spacing: float) -> np
     return np.concatenate([side, *caps])
 
 
-def primitive_surface_samples(kind: str, size: np.ndarray, spacing: float) -> np.ndarray:
-    """Samples `(M, 3)` in S of a "box" (`size` its 3 side lengths) or a "cylinder"
-    (`size` = (radius, length)) [m], `spacing` [m] apart."""
+def mesh_surface_samples(mesh: trimesh.Trimesh, spacing: float) -> np.ndarray:
+    """The vertices of a link mesh and points spread evenly over its faces, `(M, 3)` in S:
+    about one per `spacing`^2 of area (seeded, so the same mesh gives the same samples)."""
+    n = max(1, math.ceil(float(mesh.area) / (spacing * spacing)))
+    points, _ = trimesh.sample.sample_surface_even(mesh, n, radius=0.5 * spacing, seed=0)
+    return np.concatenate([np.asarray(mesh.vertices, dtype=float), points])
+
+
+def primitive_surface_samples(
+    kind: str, size: np.ndarray, spacing: float, mesh: trimesh.Trimesh | None = None
+) -> np.ndarray:
+    """Samples `(M, 3)` in S of a "box" (`size` its 3 side lengths), a "cylinder"
+    (`size` = (radius, length)) [m] or a "mesh" (`mesh`), `spacing` [m] apart."""
     if kind == "box":
         return box_surface_samples(size, spacing)
+    if kind == "mesh":
+        return mesh_surface_samples(mesh, spacing)
     radius, length = (float(v) for v in size)
     return cylinder_surface_samples(radius, length, spacing)

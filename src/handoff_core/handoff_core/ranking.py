@@ -59,6 +59,7 @@ def rank_handoff(
     hander_grasps: Sequence[GraspResult],
     evaluations: Sequence[ReceiverEvaluation],
     gws: GwsParams | None = None,
+    rank_by: str = "Q_p",
 ) -> list[RankedGrasp]:
     """Algorithm 1 step 7: hander grasps ordered by Q_p = (Q_r + q_h) / 2 (eq 3.10), best first.
 
@@ -66,7 +67,11 @@ def rank_handoff(
     GWS epsilon and volume on the scale of `quality.normalized_quality`, with
     `gws` (default: that of the evaluation, which must match the GWS
     parameters the hander grasps were scored with). Ties keep the input order.
+    `rank_by` "q_h" orders by q_h alone instead (Q_r and Q_p are still computed): how
+    a planner that ignores the receiver ranks (`params.HanderParams.rank_by`).
     """
+    if rank_by not in ("Q_p", "q_h"):
+        raise PlanningError(f"rank_by must be 'Q_p' or 'q_h', got {rank_by!r}")
     if len(hander_grasps) != len(evaluations):
         raise PlanningError(
             f"need one receiver evaluation per hander grasp, got {len(hander_grasps)} "
@@ -88,7 +93,7 @@ def rank_handoff(
                 receivers_reason=evaluation.reason,
             )
         )
-    ranked.sort(key=lambda r: -r.Q_p)
+    ranked.sort(key=(lambda r: -r.Q_p) if rank_by == "Q_p" else (lambda r: -r.q_h))
     for i, r in enumerate(ranked):
         r.rank = i + 1
     return ranked

@@ -8,9 +8,9 @@ For one hander grasp (its palm pose X_OGh and closed finger joints, §3.3):
    The hander gripper, closed on the object, is an obstacle (`obstacles`): a state
    is infeasible when a surface sample of the receiver is inside the object, or
    when a sample of either gripper lies within `clearance` of the other gripper's
-   primitives. There is no table (the object is held in the air) and no IK check
-   (§3.2.2: IK only for the hander). A search that finds no feasible state gives
-   an evaluation without pairs, code NO_CANDIDATE.
+   primitives. There is no table (the object is held in the air) and, in the
+   plan, no IK check (§3.2.2: IK only for the hander). A search that finds no
+   feasible state gives an evaluation without pairs, code NO_CANDIDATE.
 2. The best distinct pre-grasps, in cost order, have their fingers closed
    (§3.2.3) against the object and the hander gripper together (contacts are
    taken on the object only), are scored by the GWS and checked with dense samples
@@ -20,20 +20,46 @@ For one hander grasp (its palm pose X_OGh and closed finger joints, §3.3):
    pair quality q_r,i (`quality.receiver_pair_quality`); pairs are ranked by
    it and Q_r is the mean of the top K_r (eq 3.9, `ranking`).
 
+The re-plan on the held object (thesis §6.3, `evaluate` with `warm_start` and `ik`):
+after the hander's grasp the object sits in the palm where it slid to, not where it
+was planned. Steps 1-3 run again for the hander grasp as measured, with two additions:
+
+- warm start: the receivers planned before execution, moved by the measured
+  displacement of the object in the hander's palm (`moved_receivers`), are the
+  starting states of the chains (cycled over all of them), and the search is cooler
+  (`WARM_SCHEDULE`: chains refine around their start instead of spanning the box), so
+  it reaches a cold run's best cost in fewer iterations (tests/core/test_replan.py,
+  benchmarks/replan.py);
+- receiver IK (`ReceiverIK`): with the object at its handoff pose X_BO in the
+  receiver arm's base frame, every `check_interval` iterations a chain's state is
+  checked for a receiver IK solution, infeasible states go to an avoid list and the
+  chain jumps (the hander's §3.2.2, `annealing.anneal`); the kept states are checked
+  at the end, and each closed candidate carries its arm joints (NO_IK otherwise).
+
 Frames: O object, G a palm frame (Gh hander, Gr receiver), L a link, S a
-collision primitive. Lengths in metres, angles in radians.
+collision primitive, B the receiver arm's base. Lengths in metres, angles in radians.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from handoff_core.annealing import AnnealResult, Schedule
+from handoff_core.arm import ArmModel
 from handoff_core.closing import ClosingParams, dense_link_samples
 from handoff_core.cost_models import ReceiverCostModel
 from handoff_core.errors import PlanningError
-from handoff_core.grasp_search import Rejection, ScoredGrasps, close_and_score, search_pre_grasps
+from handoff_core.grasp_search import (
+    Rejection,
+    ScoredGrasps,
+    close_and_score,
+    ik_check,
+    search_pre_grasps,
+)
 from handoff_core.grasp_state import GraspStateSpace
 from handoff_core.gripper import GripperModel, load_gripper
 from handoff_core.hull import hulls_intersect
@@ -50,7 +76,66 @@ from handoff_core.results import (
     RejectionCode,
 )
 from handoff_core.scene import Scene
-from handoff_core.transforms import transform_points
+from handoff_core.transforms import invert_pose, transform_points
+
+WARM_SCHEDULE = Schedule(t0_generate=0.1)
+"""Temperatures of a warm-started search: generation steps start at a tenth of the box
+(median 1 cm of standoff, 18 deg of roll), so seeded chains refine their start."""
+
+
+@dataclass(frozen=True)
+class ReceiverIK:
+    """The receiver arm's IK inside the search (§3.2.2, as for the hander).
+
+    `arm`: the receiver arm (tip at its palm); `X_BO` (4, 4): the object's pose in the
+    arm's base frame at the handoff; `check_interval`: iterations between two checks of
+    a chain; `avoid_radius`: normalized-state radius of the avoid list; `restarts`:
+    random restarts per IK query.
+    """
+
+    arm: ArmModel
+    X_BO: np.ndarray
+    check_interval: int = 500
+    avoid_radius: float = 0.1
+    restarts: int = 2
+    cache: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def solve(self, X_OG: np.ndarray, seed: int) -> np.ndarray | None:
+        """Arm joints [rad] placing the palm at X_BO X_OG, or None (memoized by pose)."""
+        key = np.round(np.asarray(X_OG, dtype=float), 9).tobytes()
+        if key not in self.cache:
+            rng = np.random.default_rng(seed)
+            result = self.arm.ik(self.X_BO @ X_OG, restarts=self.restarts, rng=rng)
+            self.cache[key] = result.q if result.success else None
+        return self.cache[key]
+
+
+def moved_receivers(
+    receivers: Sequence[GraspResult], X_OGh_planned: np.ndarray, X_OGh_held: np.ndarray
+) -> list[GraspResult]:
+    """Receiver grasps planned for the hander at X_OGh_planned, moved with the hander's palm
+    to where it holds the object, X_OGh_held (4, 4): X_OGr' = X_OGh_held X_OGh_planned^-1
+    X_OGr. The object's displacement in the palm, X_GO_held = X_GO_planned D, moves every
+    receiver by D^-1 = X_OGh_held X_GhO_planned in O, so each keeps its pose relative to
+    the hander gripper (its clearance c_dg and angle c_ag of eqs 3.7-3.8); copies, with
+    cost and scores as planned.
+    """
+    D_inv = np.asarray(X_OGh_held, dtype=float) @ invert_pose(np.asarray(X_OGh_planned))
+    out = []
+    for g in receivers:
+        moved = GraspResult(
+            gripper=g.gripper,
+            X_OG=D_inv @ g.X_OG,
+            amplitudes=np.array(g.amplitudes, dtype=float),
+            finger_joint_names=list(g.finger_joint_names),
+            q_fingers=np.array(g.q_fingers, dtype=float),
+            cost=g.cost,
+            epsilon=g.epsilon,
+            volume=g.volume,
+            quality=g.quality,
+        )
+        out.append(moved)
+    return out
 
 
 def check_hander_grasp(grasp: GraspResult, gripper: GripperModel) -> tuple[np.ndarray, np.ndarray]:
@@ -136,28 +221,22 @@ class ReceiverPlanner:
             deepest = max(deepest, float(-self.gripper.signed_distance(q_receiver, p_G).min()))
         return deepest
 
-    def evaluate(
+    def search(
         self,
         obj: GraspObject,
-        hander_grasp: GraspResult,
-        hander_gripper: GripperModel,
+        hander: HanderObstacle,
         params: ReceiverParams,
         progress: ProgressFn | None = None,
-    ) -> ReceiverEvaluation:
-        """Algorithm 1 steps 4-5 for one hander grasp: K_r receiving grasps, ranked, and Q_r.
+        warm_start: Sequence[GraspResult] = (),
+        ik: ReceiverIK | None = None,
+    ) -> tuple[GraspStateSpace, AnnealResult]:
+        """Step 4 alone: the annealing of C_r around the held object (module docstring).
 
-        `hander_grasp` gives the hander's palm pose X_OG and closed finger
-        joints q_fingers on `obj`, for `hander_gripper`. Raises PlanningError
-        for bad parameters or a malformed hander grasp; a hander grasp that
-        leaves no feasible receiving grasp gives an evaluation without pairs,
-        Q_r = -H_q, code NO_CANDIDATE and the `reason`, so it ranks last instead
-        of failing a plan.
+        `warm_start`: receiver grasps (X_OG, amplitudes) the chains start from (the
+        first n_chains, cycled over all chains: each refines one), searched with
+        `WARM_SCHEDULE`; `ik`: the receiver arm's IK check with its avoid list. Returns
+        the state space and the annealing's result.
         """
-        params.validate()
-        X_OGh, q_hander = check_hander_grasp(hander_grasp, hander_gripper)
-        timing: dict[str, float] = {}
-        t_start = time.perf_counter()
-        hander = HanderObstacle(hander_gripper, X_OGh, q_hander)
         space = GraspStateSpace.for_grasp(obj, self.gripper)
         cost = ReceiverCostModel(
             obj,
@@ -169,8 +248,62 @@ class ReceiverPlanner:
             target_angle=params.target_angle,
             clearance=params.clearance,
             backend=params.backend,
+            avoid_hander=params.avoid_hander,
         )
-        result = search_pre_grasps(cost, params, progress, "receiver annealing")
+        initial = None
+        if warm_start:
+            seeds = list(warm_start)[: params.n_chains]
+            X = np.array([np.asarray(g.X_OG, dtype=float) for g in seeds])
+            a = np.array([np.asarray(g.amplitudes, dtype=float) for g in seeds])
+            initial = space.from_grasps(X, a)
+            initial = np.resize(initial, (params.n_chains, initial.shape[1]))  # cycled
+        check_fn = None
+        if ik is not None:
+
+            def check_fn(state: np.ndarray) -> bool:
+                X_OG, _ = space.to_grasps(state[None, :])
+                return ik.solve(X_OG[0], params.seed) is not None
+
+        result = search_pre_grasps(
+            cost,
+            params,
+            progress,
+            "receiver re-plan" if warm_start else "receiver annealing",
+            check_fn=check_fn,
+            check_interval=500 if ik is None else ik.check_interval,
+            avoid_radius=0.1 if ik is None else ik.avoid_radius,
+            initial=initial,
+            schedule=WARM_SCHEDULE if warm_start else None,
+        )
+        return space, result
+
+    def evaluate(
+        self,
+        obj: GraspObject,
+        hander_grasp: GraspResult,
+        hander_gripper: GripperModel,
+        params: ReceiverParams,
+        progress: ProgressFn | None = None,
+        warm_start: Sequence[GraspResult] = (),
+        ik: ReceiverIK | None = None,
+    ) -> ReceiverEvaluation:
+        """Algorithm 1 steps 4-5 for one hander grasp: K_r receiving grasps, ranked, and Q_r.
+
+        `hander_grasp` gives the hander's palm pose X_OG and closed finger
+        joints q_fingers on `obj`, for `hander_gripper`. Raises PlanningError
+        for bad parameters or a malformed hander grasp; a hander grasp that
+        leaves no feasible receiving grasp gives an evaluation without pairs,
+        Q_r = -H_q, code NO_CANDIDATE and the `reason`, so it ranks last instead
+        of failing a plan. The re-plan on the held object (module docstring):
+        `warm_start` seeds the search with receiver grasps (e.g. `moved_receivers`),
+        `ik` keeps only receivers the receiver arm reaches (each with its q_arm).
+        """
+        params.validate()
+        X_OGh, q_hander = check_hander_grasp(hander_grasp, hander_gripper)
+        timing: dict[str, float] = {}
+        t_start = time.perf_counter()
+        hander = HanderObstacle(hander_gripper, X_OGh, q_hander)
+        space, result = self.search(obj, hander, params, progress, warm_start, ik)
         timing["annealing"] = time.perf_counter() - t_start
         if result.states.shape[0] == 0:
             timing["total"] = time.perf_counter() - t_start
@@ -186,10 +319,11 @@ class ReceiverPlanner:
                 reason=(
                     f"no collision-free receiving grasp of {obj.name} found in "
                     f"{params.n_iterations} iterations: the hander grasp leaves no room"
+                    + ("" if ik is None else " within the receiver arm's reach")
                 ),
             )
         t_close = time.perf_counter()
-        scored = self.close_and_score(obj, hander, space, result, params)
+        scored = self.close_and_score(obj, hander, space, result, params, ik)
         timing["closing_and_gws"] = time.perf_counter() - t_close
 
         t_hull = time.perf_counter()
@@ -211,6 +345,9 @@ class ReceiverPlanner:
                 "best_cost": float(result.costs[0]),
                 "candidates_closed": scored.n_closed,
                 "hull_intersections": sum(p.hull_intersects for p in pairs),
+                "warm_seeds": min(len(warm_start), params.n_chains),
+                "ik_checks": int(result.n_checks),
+                "avoid_list": int(result.avoid_list.shape[0]),
             },
         )
 
@@ -221,11 +358,12 @@ class ReceiverPlanner:
         intersects = hulls_intersect(
             (self.gripper, grasp.X_OG, grasp.q_fingers), (hander.gripper, hander.X_OG, hander.q)
         )
+        penalized = intersects and params.hull_penalized
         return ReceiverPair(
             receiver=grasp,
             hull_intersects=intersects,
-            final_cost=grasp.cost + (params.hull_cost_penalty if intersects else 0.0),
-            pair_quality=receiver_pair_quality(grasp.quality, intersects, params.hull_penalty),
+            final_cost=grasp.cost + (params.hull_cost_penalty if penalized else 0.0),
+            pair_quality=receiver_pair_quality(grasp.quality, penalized, params.hull_penalty),
         )
 
     def close_and_score(
@@ -235,14 +373,26 @@ class ReceiverPlanner:
         space: GraspStateSpace,
         pre_grasps,
         params: ReceiverParams,
+        ik: ReceiverIK | None = None,
     ) -> ScoredGrasps:
         """Close, score and check pre-grasps (states of `space`, costs) until K_r are accepted.
 
         Like the hander's, a pre-grasp that sinks into the object between the
         annealer's coarse samples is first backed out along its approach axis
         (object only); the dense check against the hander gripper comes after
-        closing, so it covers the retreat too.
+        closing, so it covers the retreat too. `ik`: each candidate gets the receiver
+        arm's joints at its (backed-out) palm pose (the annealer's solution when it did not
+        move, memoized); one without any is rejected, NO_IK.
         """
+        reach: dict = {}
+        ik_checks: list = []
+        if ik is not None:
+
+            def arm_joints(i: int, X_OG: np.ndarray, moved: float) -> np.ndarray | None:
+                return ik.solve(X_OG, params.seed + i) if np.isfinite(moved) else None
+
+            reach = {"arm": arm_joints, "arm_joint_names": list(ik.arm.joint_names)}
+            ik_checks = [ik_check]
         hander_dense = self.dense_samples_O(
             hander.gripper, hander.X_OG, hander.q, params.dense_spacing
         )
@@ -258,6 +408,17 @@ class ReceiverPlanner:
                 f"collision with the hander gripper ({1e3 * depth:.1f} mm deep)",
             )
 
+        if not params.avoid_hander:  # planned on the object alone (the baseline)
+            return close_and_score(
+                self.closer,
+                obj,
+                pre_grasps,
+                space,
+                params.k,
+                params.gws,
+                checks=ik_checks,
+                **reach,
+            )
         return close_and_score(
             self.closer,
             obj,
@@ -266,5 +427,6 @@ class ReceiverPlanner:
             params.k,
             params.gws,
             body=ObjectWithObstacle(obj, hander),
-            checks=[clear_of_hander],
+            checks=[*ik_checks, clear_of_hander],
+            **reach,
         )

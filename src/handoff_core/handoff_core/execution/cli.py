@@ -1,10 +1,15 @@
 """The `handoff execute` subcommand: the five phases of a handoff in PyBullet, without ROS.
 
-    handoff execute --object ID|MESH [--seed S] [--scene F] [--json]
+    handoff execute --object ID|MESH [--seed S] [--scene F] [--replan {on,off}]
+                    [--placement {optimize,fixed}] [--json]
 
 Plans with Algorithm 1 (n_h, K_h, n_r, K_r: the thesis' 70,000 and 6 by default), then
 executes the hander grasp, carry, receiver grasp, release and retreat, and place
-(`executive.HandoffExecutive`). Progress goes to stderr. With `--json` stdout is exactly
+(`executive.HandoffExecutive`). `--replan on` re-plans the receivers on the object as
+held, warm-started from the plan's and with the receiver's IK in the search; `off` uses
+the plan's receivers; without it, a cold re-plan (the default). `--placement optimize`
+chooses the handoff pose for the receiver (`placement`); `fixed` (the default) uses the
+scene's. Progress goes to stderr. With `--json` stdout is exactly
 one JSON object (`HandoffResult.to_dict()`): what PyBullet's C library prints on file
 descriptor 1 while connecting is moved to stderr (`stdout_to_stderr`). Exit status 0 when
 the handoff succeeded, 1 when it failed (the failure code and its reason are printed),
@@ -65,6 +70,18 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
         help="try the plan's receiver grasps instead of searching them again for the "
         "hander grasp as it is held",
     )
+    p.add_argument(
+        "--replan",
+        choices=("on", "off"),
+        help="on: re-plan the receivers on the held object, warm-started, with the "
+        "receiver's IK in the search; off: the plan's receivers (default: a cold re-plan)",
+    )
+    p.add_argument(
+        "--placement",
+        choices=("optimize", "fixed"),
+        default=d.placement,
+        help=f"choose the handoff pose for the receiver, or the scene's (default {d.placement})",
+    )
     add_sim_arguments(p, sim)
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
@@ -74,6 +91,9 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 def execution_params(args: argparse.Namespace) -> ExecutionParams:
     """ExecutionParams of the parsed arguments (validated by the executive)."""
+    replan = getattr(args, "replan", None)
+    if replan == "on" and args.plan_receivers:
+        raise HandoffError("--plan-receivers and --replan on contradict each other")
     return ExecutionParams(
         seed=args.seed,
         n_hander=args.n_hander,
@@ -82,7 +102,10 @@ def execution_params(args: argparse.Namespace) -> ExecutionParams:
         k_receiver=args.k_receiver,
         workers=args.workers,
         rank=args.rank,
-        replan_receivers=not args.plan_receivers,
+        replan_receivers=not args.plan_receivers and replan != "off",
+        replan_warm=replan == "on",
+        replan_ik=replan == "on",
+        placement=getattr(args, "placement", ExecutionParams().placement),
         scene=args.scene,
         sim=SimParams(gui=args.gui, density=args.density, finger_force=args.finger_force),
     )
@@ -104,7 +127,8 @@ def format_result(r: HandoffResult) -> str:
     verdict = "SUCCESS" if r.success else f"FAILED {r.failure.name} ({r.failure.value})"
     lines.append(
         f"handoff {r.object} seed {r.seed}: {verdict}; hander rank {r.hander_rank}, receiver "
-        f"grasp {r.receiver_index}; object {100 * r.final_position_error:.1f} cm, "
+        f"grasp {r.receiver_index} ({r.receiver_source or 'none'}); object "
+        f"{100 * r.final_position_error:.1f} cm, "
         f"{math.degrees(r.final_rotation_error):.1f} deg from the final pose; "
         f"{r.timing.get('total', 0.0):.1f} s"
     )

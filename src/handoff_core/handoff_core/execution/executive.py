@@ -18,12 +18,20 @@ by contact forces and friction only, and it is never teleported after the start.
 2. Carry: the palm goes to X_WG = X_WO_handoff X_OG, X_OG being the object's pose in the
    palm measured in the simulator after the lift (so the object, not the palm, arrives
    at the scene's handoff pose), planned with the object attached to the hand and the
-   fingers at their measured closed posture (`attached.HandModels`).
+   fingers at their measured closed posture (`attached.HandModels`). With `placement`
+   "optimize" the handoff pose is chosen first (`placement.PlacementChooser`, thesis
+   §6.3): the pose of a grid around the scene's, times wrist rotations, at which most of
+   the plan's receivers (moved with the palm by the object's displacement in it),
+   weighted by q_r, are reachable with clearance from the hander arm.
 3. Receiver approach and grasp: the object's pose X_WO is read from the simulator (in
    place of perception). The receiver grasps (X_OG_r in the object frame) are planned
    on the object where it is held: Algorithm 1 steps 4-5 re-run for the hander grasp as
-   measured (palm pose and finger joints), up to `receiver_rounds` searches, or the
-   plan's receivers with `replan_receivers` off. They give the palm goals
+   measured (palm pose and finger joints) through the receiver port
+   (`receiver_port.ReceiverPort`: in process, or the receiver node over DDS), up to
+   `receiver_rounds` searches, or the plan's receivers with `replan_receivers` off;
+   with `replan_warm` the first search starts from the plan's receivers moved by the
+   object's displacement in the palm, with `replan_ik` it keeps only receivers the
+   receiver arm reaches (§6.3). They give the palm goals
    X_BrG = X_WBr^-1 X_WO X_OG_r; those with a receiver IK solution there are tried in
    q_r order, those that can also set the object down first
    (`choice.GraspChecks.receiver_order`), each through `plan_to_pose` (OMPL to the
@@ -64,25 +72,44 @@ from dataclasses import replace
 import numpy as np
 
 from handoff_core.algorithm1 import plan_handoff
-from handoff_core.errors import HandoffError, TrajectoryError
+from handoff_core.errors import ExecutionCancelledError, HandoffError
 from handoff_core.execution.attached import HandModels, HandState
 from handoff_core.execution.choice import GraspChecks, Release
 from handoff_core.execution.codes import HandoffFailure, Phase
 from handoff_core.execution.final_pose import final_pose_on_table, pose_error
-from handoff_core.execution.monitor import StepMonitor
 from handoff_core.execution.params import ExecutionParams
+from handoff_core.execution.placement import Placement, PlacementChooser
+from handoff_core.execution.ports import (
+    LocalMotion,
+    MotionPort,
+    MotionRequest,
+    SimWorldPort,
+    WorldPort,
+)
+from handoff_core.execution.receiver_port import (
+    LocalReceivers,
+    ReceiverPort,
+    ReceiverRequest,
+    displacement_in_palm,
+    warm_seeds,
+)
 from handoff_core.execution.records import HandoffResult, PhaseRecord
 from handoff_core.hander_planner import HanderPlanner
 from handoff_core.motion.pipeline import MotionPlanner
 from handoff_core.motion.types import MotionResult, WorldState
 from handoff_core.objects import GraspObject, load_object
 from handoff_core.params import HanderParams, ReceiverParams
-from handoff_core.receiver_planner import ReceiverPlanner
-from handoff_core.results import HandoffPlan, RankedGrasp, ReceiverPair, RejectionCode
+from handoff_core.receiver_planner import ReceiverPlanner, moved_receivers
+from handoff_core.results import (
+    GraspResult,
+    HandoffPlan,
+    RankedGrasp,
+    ReceiverPair,
+    RejectionCode,
+)
 from handoff_core.scene import Scene, load_scene
 from handoff_core.sim.trial import CLOSER_PRE_GRASP, approach_posture, blend_posture
-from handoff_core.sim.world import ArmUnit, SimWorld
-from handoff_core.transforms import invert_pose
+from handoff_core.transforms import angle_between, invert_pose
 
 HANDER, RECEIVER = "hander", "receiver"
 
@@ -107,12 +134,6 @@ class PhaseFailedError(Exception):
         self.code = code
         self.message = message
         self.numbers = numbers
-
-
-def create_floor(client) -> int:
-    """A static plane z = 0 of W (the floor under the table), for the drop check."""
-    shape = client.createCollisionShape(client.GEOM_PLANE)
-    return client.createMultiBody(0.0, shape, -1, [0.0, 0.0, 0.0])
 
 
 def plan_for_pose(
@@ -146,7 +167,11 @@ class HandoffExecutive:
         object_spec: str | GraspObject,
         params: ExecutionParams | None = None,
         progress: ProgressFn | None = None,
+        motion: MotionPort | None = None,
+        receivers: ReceiverPort | None = None,
+        cancelled: Callable[[], bool] | None = None,
     ) -> None:
+        self.cancelled = cancelled or (lambda: False)
         self.params = params or ExecutionParams()
         self.params.validate()
         self.scene: Scene = load_scene(self.params.scene)
@@ -161,71 +186,53 @@ class HandoffExecutive:
             self.scene, replace(self.params.motion, seed=self.params.seed)
         )
         self.hands = HandModels(self.motion)
+        self.planner: MotionPort = motion or LocalMotion(self.hands)
+        self.receivers: ReceiverPort = receivers or LocalReceivers(
+            ReceiverPlanner.from_scene(self.scene, RECEIVER),
+            self.hands.grippers[HANDER],
+            self.motion.arm(RECEIVER).kinematics,
+            self.scene.arm(RECEIVER).X_WB,
+        )
+        self.placement: Placement | None = None
         self.checks = GraspChecks(self.hands, self.obj, self.params, self.X_WO_target)
-        self.world: SimWorld | None = None
-        self.monitor: StepMonitor | None = None
+        self.world: WorldPort | None = None
         self.record: PhaseRecord | None = None
         self.X_WO_rest: np.ndarray | None = None
         self.grasp: RankedGrasp | None = None
         self.plan: HandoffPlan | None = None
         self.pre_shape: dict[str, np.ndarray] = {}
 
-    # ------------------------------------------------------------------ simulation
-    def _unit(self, arm: str) -> ArmUnit:
-        return self.world.unit(arm)
-
-    def _step(self) -> list[tuple[str, object]]:
-        finished = self.world.step()
-        self.monitor.after_step()
-        return finished
-
+    # ------------------------------------------------------------------ the world
     def _wait(self, seconds: float) -> None:
-        for _ in range(math.ceil(seconds / self.params.sim.time_step - 1e-9)):
-            self._step()
+        self.world.wait(seconds)
 
     def _gripper(self, arm: str, q: np.ndarray | None = None) -> None:
-        """Shape the fingers to q (None: close until they stall); steps until done."""
-        gripper = self._unit(arm).gripper
-        if q is None:
-            gripper.close()
-        else:
-            gripper.shape(q)
-        while not gripper.done:
-            self._step()
+        """Shape the fingers to q (None: close until they stall); returns when done."""
+        self.world.fingers(arm, q)
 
-    def _execute(
-        self, arm: str, trajectory, what: str, stop: Callable[[], bool] | None = None
-    ) -> bool:
+    def _execute(self, arm: str, trajectory, what: str, guard_support: bool = False) -> bool:
         """Run a planned trajectory on `arm` to its end; PhaseFailedError when blocked.
 
-        stop: checked after every step; when it holds, the arm stops where it is (a
-        guarded move) and False is returned. True when the trajectory ran to its end.
+        guard_support: the arm stops where it is (a guarded move) as soon as the object
+        touches the table or the floor, and False is returned. True when the trajectory
+        ran to its end.
         """
-        unit = self._unit(arm)
-        try:
-            plan = unit.executor.prepare(trajectory)
-        except TrajectoryError as exc:  # the arm is away from the start: blocked
+        outcome = self.world.move(arm, trajectory, guard_support)
+        if outcome.refused:  # the arm is away from the start: blocked
             raise PhaseFailedError(
-                self._blocked_code(), f"{arm} cannot start the {what}: {exc}"
-            ) from None
-        unit.executor.start(plan)
-        while True:
-            finished = self._step()
-            if stop is not None and stop() and unit.executor.busy:
-                unit.executor.cancel()
-                self.record.numbers[f"{what}_stopped_at"] = self.world.time
-                return False
-            for name, report in finished:
-                if name != arm:
-                    continue
-                self.record.numbers[f"{what}_duration"] = float(report.duration)
-                self.record.numbers[f"{what}_tracking_error"] = float(report.final_error)
-                if report.final_error > self.params.blocked_tolerance:
-                    self._check_robots(self._blocked_code(), f"{arm}'s {what}")
-                    raise PhaseFailedError(
-                        self._blocked_code(), f"{arm} did not complete the {what}: {report.message}"
-                    )
-                return True
+                self._blocked_code(), f"{arm} cannot start the {what}: {outcome.message}"
+            )
+        if outcome.stopped:
+            self.record.numbers[f"{what}_stopped_at"] = outcome.stopped_at
+            return False
+        self.record.numbers[f"{what}_duration"] = outcome.duration
+        self.record.numbers[f"{what}_tracking_error"] = outcome.final_error
+        if outcome.final_error > self.params.blocked_tolerance:
+            self._check_robots(self._blocked_code(), f"{arm}'s {what}")
+            raise PhaseFailedError(
+                self._blocked_code(), f"{arm} did not complete the {what}: {outcome.message}"
+            )
+        return True
 
     def _blocked_code(self) -> HandoffFailure:
         """A motion blocked by a collision: the code of the phase it happened in."""
@@ -238,77 +245,68 @@ class HandoffExecutive:
         }[self.record.phase]
 
     def _open_until_free(self, arm: str, q_open: np.ndarray) -> float:
-        """Open `arm`'s fingers towards q_open only until they have let go of the object.
-
-        The fingers stop where they are once no gripper link has touched the object for
-        `free_time` [s] (or at q_open): they sweep no further than needed towards the other
-        hand. Returns the largest joint opening [rad].
-        """
-        gripper = self._unit(arm).gripper
-        q_start = gripper.positions()
-        gripper.shape(q_open)
-        free_steps = 0
-        needed = math.ceil(self.params.free_time / self.params.sim.time_step)
-        while not gripper.done:
-            self._step()
-            free_steps = 0 if self._contacts(arm) else free_steps + 1
-            if free_steps >= needed:
-                gripper.shape(gripper.positions())
-                break
-        return float(np.max(np.abs(gripper.positions() - q_start)))
+        """Open `arm`'s fingers towards q_open only until they have let go of the object
+        (`sim.tasks.ReleaseTask`); the largest joint opening [rad]."""
+        return self.world.release(arm, q_open, self.params.free_time).opening
 
     def _contacts(self, arm: str) -> list[str]:
         return self.world.object_contacts(arm)
 
     def _hand(self, arm: str, held: bool) -> HandState:
         """The arm's hand as it is now: measured fingers, and the object if `held`."""
-        unit = self._unit(arm)
-        q = unit.gripper.positions()
+        q = self.world.finger_positions(arm)
         if not held:
             return HandState(q)
-        X_GO = invert_pose(unit.arm.palm_pose()) @ self.world.object.pose()
+        X_GO = invert_pose(self.world.palm_pose(arm)) @ self.world.object_pose()
         return HandState(q, self.obj.mesh, X_GO, self.obj.name)
 
     def _positions(self) -> dict[str, np.ndarray]:
-        return {n: self._unit(n).arm.arm_positions() for n in (HANDER, RECEIVER)}
+        return {n: self.world.arm_positions(n) for n in (HANDER, RECEIVER)}
 
     def _state(self, with_object: bool) -> WorldState:
         """Both arms at their measured joints, and the object (the target) if asked."""
         if not with_object:
             return WorldState(self._positions())
-        return WorldState(self._positions(), self.obj.mesh, self.world.object.pose(), self.obj.name)
+        return WorldState(self._positions(), self.obj.mesh, self.world.object_pose(), self.obj.name)
 
-    def _carrying(self, hands: dict[str, HandState]) -> MotionPlanner:
-        """A planner with these hands, slowed to the carry scales (an object is in a hand)."""
-        p, m = self.params, self.params.motion
-        params = replace(
-            m,
-            velocity_scale=m.velocity_scale * p.carry_velocity_scale,
-            acceleration_scale=m.acceleration_scale * p.carry_acceleration_scale,
-        )
-        return self.hands.with_hands(hands, params)
+    def _plan(self, arm: str, goal: str, target: np.ndarray, state: WorldState, **kw):
+        """One motion from the motion port (`ports.MotionRequest` fields as keywords)."""
+        return self.planner.plan(MotionRequest(arm, goal, target, state, **kw))
+
+    def _carry_scales(self) -> dict[str, float]:
+        """The request scales of a motion with an object in a hand (the carry scales)."""
+        return {
+            "velocity_scale": self.params.carry_velocity_scale,
+            "acceleration_scale": self.params.carry_acceleration_scale,
+        }
 
     def _X_B(self, arm: str, X_W: np.ndarray) -> np.ndarray:
         return invert_pose(self.scene.arm(arm).X_WB) @ X_W
 
     def _palm_back(self, arm: str, distance: float) -> np.ndarray:
         """X_BG of `arm`'s palm moved `distance` [m] back along its -z axis."""
-        X_WG = self._unit(arm).arm.palm_pose()
+        X_WG = self.world.palm_pose(arm)
         X_WG[:3, 3] -= distance * X_WG[:3, 2]
         return self._X_B(arm, X_WG)
 
     # ------------------------------------------------------------------ bookkeeping
+    def _check_cancel(self) -> None:
+        """ExecutionCancelledError once `cancelled()` holds (between two steps of work)."""
+        if self.cancelled():
+            raise ExecutionCancelledError("the handoff was cancelled")
+
     def _begin(self, phase: Phase) -> PhaseRecord:
+        self._check_cancel()
         self.record = PhaseRecord(phase)
         self.result.phases.append(self.record)
-        self.monitor.begin(phase.value)
+        self.world.begin_phase(phase.value)
         self._t_wall = time.perf_counter()
         self._t_sim = self.world.time
         self.progress(phase.value, "started")
         return self.record
 
     def _end(self, success: bool, message: str) -> None:
-        r, s = self.record, self.monitor.current
+        r, s = self.record, self.world.stats()
         r.success = success
         r.message = message
         r.wall_time = time.perf_counter() - self._t_wall
@@ -328,7 +326,7 @@ class HandoffExecutive:
         self._end(True, message)
 
     def _check_robots(self, code: HandoffFailure, what: str) -> None:
-        s = self.monitor.current
+        s = self.world.stats()
         if s.robots_touched:
             raise PhaseFailedError(
                 code,
@@ -338,7 +336,7 @@ class HandoffExecutive:
             )
 
     def _check_support(self, code: HandoffFailure, what: str) -> None:
-        s = self.monitor.current
+        s = self.world.stats()
         if s.support_touched:
             raise PhaseFailedError(
                 code,
@@ -349,7 +347,7 @@ class HandoffExecutive:
 
     def _check_held(self, arm: str, code: HandoffFailure, what: str) -> None:
         """PhaseFailedError(code) unless `arm` touches the object, which has not slid far."""
-        s = self.monitor.current
+        s = self.world.stats()
         if not self._contacts(arm):
             raise PhaseFailedError(code, f"the object left the {arm}'s hand during the {what}")
         if s.max_object_displacement > self.params.drop_distance:
@@ -361,26 +359,38 @@ class HandoffExecutive:
             )
 
     # ------------------------------------------------------------------ the run
-    def run(self, plan: HandoffPlan | None = None) -> HandoffResult:
+    def run(
+        self,
+        plan: HandoffPlan | Callable[[np.ndarray], HandoffPlan] | None = None,
+        world: WorldPort | None = None,
+    ) -> HandoffResult:
         """Execute the handoff (planning it first unless `plan` is given).
 
         `plan` must have been made for the object resting on the scene's table (grasps
-        in the object frame, ranked, with receivers). A failed handoff is a result
+        in the object frame, ranked, with receivers), or be a callable that makes it for
+        the settled pose X_WO (4, 4) (e.g. a `/plan_handoff` client). `world`: the world
+        to drive, with the object on the table and both arms at home (default: a fresh
+        in-process simulation, closed at the end). A failed handoff is a result
         (`success` False, `failure`); HandoffError is raised only for bad input.
         """
         p, r = self.params, self.result
         t0 = time.perf_counter()
-        self.world = SimWorld(self.scene, [HANDER, RECEIVER], p.sim)
+        own_world = world is None
+        self.world = world or SimWorldPort(self.scene, (HANDER, RECEIVER), p.sim, self.obj)
         try:
-            floor = create_floor(self.world.client)
-            body = self.world.set_object(self.obj)
-            r.object_mass = body.mass
-            r.finger_force = self._unit(HANDER).gripper.finger_force
-            self.monitor = StepMonitor(self.world, (HANDER, RECEIVER), floor)
-            self.monitor.begin("setup")
+            r.object_mass = self.world.object_mass
+            r.finger_force = self.world.finger_force(HANDER)
+            self.world.begin_phase("setup")
+            self.world.hold(None)
+            self.world.set_airborne(False)
             self._wait(p.settle_time)
-            self.X_WO_rest = self.world.object.pose()
-            if plan is None:
+            self.X_WO_rest = self.world.object_pose()
+            if callable(plan):
+                self.progress("plan", f"planning the handoff of {self.obj.name}")
+                t_plan = time.perf_counter()
+                plan = plan(self.X_WO_rest)
+                r.timing["plan"] = time.perf_counter() - t_plan
+            elif plan is None:
                 self.progress("plan", f"Algorithm 1 for {self.obj.name}, n_h = {p.n_hander}")
                 t_plan = time.perf_counter()
                 plan = plan_for_pose(self.scene, self.obj, self.X_WO_rest, p)
@@ -401,14 +411,15 @@ class HandoffExecutive:
                 r.message = exc.message
                 self.record.numbers.update(exc.numbers)
                 self._end(False, exc.message)
-            r.X_WO_final = self.world.object.pose()
+            r.X_WO_final = self.world.object_pose()
             r.final_position_error, r.final_rotation_error = pose_error(
                 r.X_WO_final, self.X_WO_target, self.checks.rotations
             )
             r.success = r.failure is HandoffFailure.NONE
             r.sim_time = self.world.time
         finally:
-            self.world.close()
+            if own_world:
+                self.world.close()
         for rec in r.phases:
             r.timing[rec.phase.value] = rec.wall_time
         r.timing["total"] = time.perf_counter() - t0
@@ -417,9 +428,14 @@ class HandoffExecutive:
     # ------------------------------------------------------------------ 1. hander grasp
     def _hander_grasp(self, plan: HandoffPlan) -> None:
         p, r = self.params, self._begin(Phase.HANDER_GRASP)
-        ranked_grasps = plan.grasps[p.rank - 1 :]
+        # exact_rank: the rank-th grasp alone (an evaluation of that rank); else down the ranking
+        ranked_grasps = plan.grasps[p.rank - 1 : p.rank if p.exact_rank else None]
         t = time.perf_counter()
-        presentable = [g for g in ranked_grasps if self.checks.presentable(g)]
+        presentable = []
+        for g in ranked_grasps:
+            self._check_cancel()
+            if self.checks.presentable(g):
+                presentable.append(g)
         r.numbers["unpresentable_grasps"] = len(ranked_grasps) - len(presentable)
         if not presentable:
             raise PhaseFailedError(
@@ -435,6 +451,7 @@ class HandoffExecutive:
             r.numbers["receivable_grasps"] = sum(takes)
         chosen, attempts = None, []
         for grasp in candidates:
+            self._check_cancel()
             chosen = self._plan_pick(grasp, attempts)
             if chosen is not None:
                 break
@@ -459,20 +476,29 @@ class HandoffExecutive:
                 HandoffFailure.HANDER_GRASP_FAILED,
                 "the hander's fingers stalled without touching the object",
             )
-        self.monitor.hold(HANDER)
+        self.world.hold(HANDER)
         # straight up with the object attached; the table it leaves is no obstacle
-        X_WG_up = self._unit(HANDER).arm.palm_pose()
+        X_WG_up = self.world.palm_pose(HANDER)
         X_WG_up[2, 3] += p.lift_height
-        planner = self._carrying({HANDER: self._hand(HANDER, held=True)})
+        hands = {HANDER: self._hand(HANDER, held=True)}
         X_BU, state = self._X_B(HANDER, X_WG_up), self._state(with_object=False)
-        move = planner.plan_cartesian(HANDER, X_BU, state, segment="lift", ignore=("table",))
+        move = self._plan(
+            HANDER,
+            "cartesian",
+            X_BU,
+            state,
+            hands=hands,
+            segment="lift",
+            ignore=("table",),
+            **self._carry_scales(),
+        )
         if move.code is RejectionCode.CARTESIAN_IK:  # e.g. near a wrist singularity: OMPL
-            move = planner.plan_to_pose(HANDER, X_BU, state)
+            move = self._plan(HANDER, "pose", X_BU, state, hands=hands, **self._carry_scales())
         if not move.success:
             raise PhaseFailedError(HandoffFailure.NO_HANDER_MOTION, f"no lift: {move.message}")
         self._execute(HANDER, move.trajectory, "lift")
         self._wait(p.hold_time)
-        lifted = float(self.world.object.pose()[2, 3] - self.X_WO_rest[2, 3])
+        lifted = float(self.world.object_pose()[2, 3] - self.X_WO_rest[2, 3])
         r.numbers["lift"] = lifted
         if lifted < p.min_lift_fraction * p.lift_height or self.world.object_on_table():
             raise PhaseFailedError(
@@ -481,7 +507,7 @@ class HandoffExecutive:
                 f"{100 * p.lift_height:.0f} cm",
             )
         self._check_held(HANDER, HandoffFailure.HANDER_GRASP_FAILED, "lift")
-        self.monitor.airborne = True
+        self.world.set_airborne(True)
         self._finish(f"rank {grasp.rank} grasped and lifted {100 * lifted:.1f} cm")
 
     def _plan_pick(
@@ -509,10 +535,14 @@ class HandoffExecutive:
         state.finger_positions[HANDER] = q_approach
         X_BO = self._X_B(HANDER, self.X_WO_rest)
         for distance in p.approach_distance * np.array([1.0, 0.5, 0.25]):
-            ranked = self.motion.plan_ranked_grasps(
-                HANDER, X_BO, [X_OG], state, distance, [grasp.hander.q_arm]
+            result = self._plan(
+                HANDER,
+                "pose",
+                X_BO @ X_OG,
+                state,
+                approach_distance=float(distance),
+                seeds=(grasp.hander.q_arm,),
             )
-            result = ranked.attempts[0].result
             if result.code not in CLOSER_PRE_GRASP:
                 break
         attempts.append((grasp.rank, result))
@@ -525,10 +555,37 @@ class HandoffExecutive:
     def _carry(self) -> None:
         p, r = self.params, self._begin(Phase.CARRY)
         hand = self._hand(HANDER, held=True)
-        X_WG_goal = self.scene.X_WO_handoff @ invert_pose(hand.X_GO)
+        X_WO_handoff = self.scene.X_WO_handoff
+        if p.placement == "optimize" and self.grasp.receivers:  # where most receivers can
+            held = self._held_grasp(hand)
+            planned = self.grasp.receivers
+            moved = moved_receivers(
+                [pr.receiver for pr in planned], self.grasp.hander.X_OG, held.X_OG
+            )
+            pairs = [replace(pr, receiver=g) for pr, g in zip(planned, moved, strict=True)]
+            chooser = PlacementChooser(
+                self.hands, p.approach_distance, retreat_distance=p.retreat_distance
+            )
+            self.placement = chooser.choose(hand.q_fingers, hand.X_GO, pairs, self.obj.mesh, p.seed)
+            X_WO_handoff = self.placement.X_WO
+            self.result.handoff_pose_score = self.placement.best.score
+            r.numbers.update(
+                placement_time=self.placement.seconds,
+                placement_candidates=len(self.placement.candidates),
+                placement_score=self.placement.best.score,
+                fixed_pose_score=self.placement.fixed.score,
+                placement_angle=self.placement.best.angle,
+            )
+        self.result.X_WO_handoff = X_WO_handoff
+        X_WG_goal = X_WO_handoff @ invert_pose(hand.X_GO)
         t = time.perf_counter()
-        result = self._carrying({HANDER: hand}).plan_to_pose(
-            HANDER, self._X_B(HANDER, X_WG_goal), self._state(with_object=False)
+        result = self._plan(
+            HANDER,
+            "pose",
+            self._X_B(HANDER, X_WG_goal),
+            self._state(with_object=False),
+            hands={HANDER: hand},
+            **self._carry_scales(),
         )
         r.numbers["planning_time"] = time.perf_counter() - t
         if not result.success:
@@ -540,7 +597,7 @@ class HandoffExecutive:
         self._check_support(HandoffFailure.HANDER_GRASP_FAILED, "carry")
         self._check_held(HANDER, HandoffFailure.HANDER_GRASP_FAILED, "carry")
         self._check_robots(HandoffFailure.HANDER_GRASP_FAILED, "carry")
-        e_p, e_r = pose_error(self.world.object.pose(), self.scene.X_WO_handoff)
+        e_p, e_r = pose_error(self.world.object_pose(), X_WO_handoff)
         r.numbers["handoff_position_error"] = e_p
         r.numbers["handoff_rotation_error"] = e_r
         self._finish(f"object at the handoff pose within {100 * e_p:.1f} cm")
@@ -550,7 +607,7 @@ class HandoffExecutive:
         p, r = self.params, self._begin(Phase.RECEIVER_GRASP)
         t = time.perf_counter()
         # The object's pose is read from the simulator, in place of perception.
-        X_BO = self._X_B(RECEIVER, self.world.object.pose())
+        X_BO = self._X_B(RECEIVER, self.world.object_pose())
         state = self._state(with_object=True)
         hander = self._hand(HANDER, held=False)
         rounds = p.receiver_rounds if p.replan_receivers else 1
@@ -564,6 +621,7 @@ class HandoffExecutive:
             attempts += [((round_, k), HandoffFailure.NONE, _NO_IK) for k in unreachable]
             later += [(round_, k, pairs[k]) for k in order[placeable:]]
             for k in order[:placeable]:
+                self._check_cancel()
                 chosen = self._try_receiver(pairs[k], (round_, k), X_BO, state, hander, attempts)
                 if chosen is not None:
                     break
@@ -618,17 +676,24 @@ class HandoffExecutive:
         Appends (label, failure code, result) to `attempts`; returns (pair, pre-shape,
         result) when the grasp is usable, None otherwise.
         """
+        self._check_cancel()
         p = self.params
         g = pair.receiver
         q_pre = self.hands.grippers[RECEIVER].joint_positions(g.amplitudes)
+        X_BG = X_BO @ g.X_OG
         if p.receiver_avoids_hander:
-            planner = self.hands.with_hands({RECEIVER: HandState(q_pre), HANDER: hander})
+            hands, blind = {RECEIVER: HandState(q_pre), HANDER: hander}, ()
         else:  # blind: the hander arm is no obstacle, the physics judges the approach
-            planner = _without(self.hands.with_hands({RECEIVER: HandState(q_pre)}), HANDER)
-        try:
-            res = planner.plan_to_pose(RECEIVER, X_BO @ g.X_OG, state, p.approach_distance)
-        except HandoffError as exc:
-            res = MotionResult(False, RejectionCode.INVALID_GOAL, str(exc))
+            hands, blind = {RECEIVER: HandState(q_pre)}, (HANDER,)
+        res = self._plan(
+            RECEIVER,
+            "pose",
+            X_BG,
+            state,
+            hands=hands,
+            blind_to=blind,
+            approach_distance=p.approach_distance,
+        )
         code = HandoffFailure.NONE
         if res.success and p.receiver_avoids_hander:
             positions = {HANDER: state.arm_positions[HANDER], RECEIVER: res.q_goal}
@@ -654,35 +719,76 @@ class HandoffExecutive:
                 )
         elif res.code in COLLISION_REASONS and p.receiver_avoids_hander:
             # the hander in the way? the same request with the hander out of the scene
-            blind = _without(self.hands.with_hands({RECEIVER: HandState(q_pre)}), HANDER)
-            if blind.plan_to_pose(RECEIVER, X_BO @ g.X_OG, state, p.approach_distance).success:
+            blind = self._plan(
+                RECEIVER,
+                "pose",
+                X_BG,
+                state,
+                hands={RECEIVER: HandState(q_pre)},
+                blind_to=(HANDER,),
+                approach_distance=p.approach_distance,
+            )
+            if blind.success:
                 code = HandoffFailure.RECEIVER_APPROACH_COLLISION
         attempts.append((label, code, res))
         return (pair, q_pre, res) if res.success else None
 
+    def _held_grasp(self, hand: HandState) -> GraspResult:
+        """The hander grasp as held (palm pose X_OG and finger joints measured), recording
+        how far the object moved in the palm from the planned grasp."""
+        planned = self.grasp.hander
+        shift, turn = displacement_in_palm(invert_pose(planned.X_OG), hand.X_GO)
+        self.result.object_shift_in_hand, self.result.object_turn_in_hand = shift, turn
+        return replace(planned, X_OG=invert_pose(hand.X_GO), q_fingers=hand.q_fingers)
+
     def _receiver_pairs(self, round_: int = 0) -> list[ReceiverPair]:
         """The receiver grasps to try, best first: Algorithm 1 steps 4-5 re-run for the
         hander grasp as it is held (palm pose X_OG and finger joints measured in the
-        simulator, K_r = `k_replan`, seed `seed + round_`), or the plan's receivers
-        (`replan_receivers` off)."""
+        simulator, K_r = `k_replan`, seed `seed + round_`) through the receiver port, or
+        the plan's receivers (`replan_receivers` off). With `replan_warm` the first
+        search starts from the plan's receivers moved by the object's displacement in the
+        palm (`replan_fraction` of n_receiver iterations), later ones search cold; with
+        `replan_ik` the receiver arm's IK at the object's pose is checked in the search."""
         p = self.params
-        if not p.replan_receivers:
-            return list(self.grasp.receivers)
         hand = self._hand(HANDER, held=True)
-        held = replace(self.grasp.hander, X_OG=invert_pose(hand.X_GO), q_fingers=hand.q_fingers)
-        evaluation = ReceiverPlanner.from_scene(self.scene, RECEIVER).evaluate(
-            self.obj,
-            held,
-            self.hands.grippers[HANDER],
-            ReceiverParams(
-                n_iterations=p.n_receiver,
-                k=p.k_replan,
-                pool=2 * p.k_replan,
-                seed=p.seed + round_,
-                target_angle=self.scene.target_angle(),
-            ),
+        held = self._held_grasp(hand)
+        if not p.replan_receivers:
+            self.result.receiver_sources.append("planned")
+            return list(self.grasp.receivers)
+        warm = ()
+        if p.replan_warm and round_ == 0 and self.grasp.receivers:
+            warm = warm_seeds(self.grasp.receivers, self.grasp.hander.X_OG, held.X_OG)
+        n = p.n_receiver
+        if warm:
+            n = max(int(p.replan_fraction * n), ReceiverParams().n_chains)
+        X_WO = self.world.object_pose()
+        X_WO_handoff = self.result.X_WO_handoff  # G of eq 3.8 where the hander presents it
+        p_WO = (self.scene.X_WO_handoff if X_WO_handoff is None else X_WO_handoff)[:3, 3]
+        reply = self.receivers.evaluate(
+            ReceiverRequest(
+                self.obj,
+                held,
+                ReceiverParams(
+                    n_iterations=n,
+                    k=p.k_replan,
+                    pool=2 * p.k_replan,
+                    seed=p.seed + round_,
+                    target_angle=angle_between(
+                        p_WO - self.scene.arm(HANDER).X_WB[:3, 3],
+                        p_WO - self.scene.arm(RECEIVER).X_WB[:3, 3],
+                    ),
+                    **p.receiver_overrides,
+                ),
+                warm,
+                X_WO if p.replan_ik else None,
+            )
         )
-        return evaluation.pairs
+        self.result.receiver_sources.append("warm" if warm else "cold")
+        self.record.numbers[f"replan_{round_}_time"] = reply.seconds
+        self.record.numbers[f"replan_{round_}_iterations"] = n
+        if not reply.pairs and reply.reason:
+            self.progress(self.record.phase.value, f"receiver search {round_}: {reply.reason}")
+        return reply.pairs
 
     @staticmethod
     def _no_receiver(attempts: list[tuple[int, HandoffFailure, MotionResult]]) -> PhaseFailedError:
@@ -707,14 +813,14 @@ class HandoffExecutive:
     # ------------------------------------------------------------------ 4. release
     def _release_retreat(self) -> None:
         p, r = self.params, self._begin(Phase.RELEASE_RETREAT)
-        self.monitor.hold(RECEIVER)
+        self.world.hold(RECEIVER)
         # open to the pre-shape the hander approached with: clear of the object and no
         # wider (a joint that stalled more open stays), so the fingers sweep least
-        q_release = np.minimum(self._unit(HANDER).gripper.positions(), self.pre_shape[HANDER])
+        q_release = np.minimum(self.world.finger_positions(HANDER), self.pre_shape[HANDER])
         r.numbers["release_opening"] = self._open_until_free(HANDER, q_release)
         self._wait(p.hold_time)
         self._check_robots(HandoffFailure.HANDER_RETREAT_COLLISION, "hander's release")
-        if self.monitor.current.support_touched or not self._contacts(RECEIVER):
+        if self.world.stats().support_touched or not self._contacts(RECEIVER):
             raise PhaseFailedError(
                 HandoffFailure.RECEIVER_GRASP_FAILED,
                 "the receiver did not hold the object once the hander let go",
@@ -722,14 +828,19 @@ class HandoffExecutive:
         self._check_held(RECEIVER, HandoffFailure.RECEIVER_GRASP_FAILED, "hander's release")
         hands = {HANDER: self._hand(HANDER, held=False), RECEIVER: self._hand(RECEIVER, held=False)}
         X_BP, state = self._palm_back(HANDER, p.retreat_distance), self._state(with_object=True)
-        move = self.hands.with_hands(hands).plan_cartesian(HANDER, X_BP, state, segment="retreat")
+        move = self._plan(HANDER, "cartesian", X_BP, state, hands=hands, segment="retreat")
         if move.code is RejectionCode.CARTESIAN_IK:  # near a singularity: allow faster joints
-            m = self.motion.params
-            relaxed = replace(m, approach_max_joint_step=2 * m.approach_max_joint_step)
-            planner = self.hands.with_hands(hands, relaxed)
-            move = planner.plan_cartesian(HANDER, X_BP, state, segment="retreat")
+            move = self._plan(
+                HANDER,
+                "cartesian",
+                X_BP,
+                state,
+                hands=hands,
+                segment="retreat",
+                joint_step_scale=2.0,
+            )
         if move.code is RejectionCode.CARTESIAN_IK:  # no straight line: any free path there
-            free = self.hands.with_hands(hands).plan_to_pose(HANDER, X_BP, state)
+            free = self._plan(HANDER, "pose", X_BP, state, hands=hands)
             move = free if free.success else move
         if move.success:
             self._execute(HANDER, move.trajectory, "retreat")
@@ -743,8 +854,12 @@ class HandoffExecutive:
         r.numbers["receiver_withdrew"] = float(not move.success)
         hands = {HANDER: self._hand(HANDER, held=False), RECEIVER: self._hand(RECEIVER, held=True)}
         t = time.perf_counter()
-        home = self.hands.with_hands(hands).plan_to_joints(
-            HANDER, self.motion.arm(HANDER).home, self._state(with_object=False)
+        home = self._plan(
+            HANDER,
+            "joints",
+            np.asarray(self.motion.arm(HANDER).home, dtype=float),
+            self._state(with_object=False),
+            hands=hands,
         )
         r.numbers["planning_time"] = time.perf_counter() - t
         if not home.success:
@@ -761,11 +876,14 @@ class HandoffExecutive:
         """The hander has no straight retreat: the receiver takes the object away along its
         own palm axis (the object attached, the open hander as obstacle)."""
         hands = {HANDER: self._hand(HANDER, held=False), RECEIVER: self._hand(RECEIVER, held=True)}
-        move = self._carrying(hands).plan_cartesian(
+        move = self._plan(
             RECEIVER,
+            "cartesian",
             self._palm_back(RECEIVER, self.params.retreat_distance),
             self._state(with_object=False),
+            hands=hands,
             segment="withdraw",
+            **self._carry_scales(),
         )
         if not move.success:
             code = (
@@ -806,11 +924,14 @@ class HandoffExecutive:
         X_WO_above[2, 3] += release.height + p.release_clearance + p.place_height
         hand = self._hand(RECEIVER, held=True)
         t = time.perf_counter()
-        result = self._carrying({RECEIVER: hand}).plan_to_pose(
+        result = self._plan(
             RECEIVER,
+            "pose",
             self._X_B(RECEIVER, X_WO_above @ invert_pose(hand.X_GO)),
             self._state(with_object=False),
-            seeds=[release.q],
+            hands={RECEIVER: hand},
+            seeds=(release.q,),
+            **self._carry_scales(),
         )
         r.numbers["planning_time"] = time.perf_counter() - t
         if not result.success:
@@ -830,29 +951,46 @@ class HandoffExecutive:
         X_WO_release = release.X_WO_final.copy()
         X_WO_release[2, 3] += release.height + p.release_clearance
         X_BG_release = self._X_B(RECEIVER, X_WO_release @ invert_pose(hand.X_GO))
-        planner = self._carrying({RECEIVER: hand})
-        state = self._state(with_object=False)
-        move = planner.plan_cartesian(RECEIVER, X_BG_release, state, segment="descent")
+        state, held = self._state(with_object=False), {RECEIVER: hand}
+        move = self._plan(
+            RECEIVER,
+            "cartesian",
+            X_BG_release,
+            state,
+            hands=held,
+            segment="descent",
+            **self._carry_scales(),
+        )
         r.numbers["descent_straight"] = float(move.success)
         if not move.success:  # no straight line down (IK branch, singularity): any free path
-            move = planner.plan_to_pose(RECEIVER, X_BG_release, state, seeds=[release.q])
+            move = self._plan(
+                RECEIVER,
+                "pose",
+                X_BG_release,
+                state,
+                hands=held,
+                seeds=(release.q,),
+                **self._carry_scales(),
+            )
         if not move.success:
             raise PhaseFailedError(
                 HandoffFailure.NO_RECEIVER_MOTION, f"no descent to the release: {move.message}"
             )
         # the descent is the placing: from here the object may touch the table, and the
         # descent stops where it does (a guarded move)
-        self.monitor.airborne = False
-        self._execute(RECEIVER, move.trajectory, "descent", stop=self.monitor.support_contacts)
+        self.world.set_airborne(False)
+        self._execute(RECEIVER, move.trajectory, "descent", guard_support=True)
         self._check_robots(HandoffFailure.PLACE_FAILED, "receiver's descent")
-        self.monitor.hold(None)
-        q_open = np.minimum(self._unit(RECEIVER).gripper.positions(), self.pre_shape[RECEIVER])
+        self.world.hold(None)
+        q_open = np.minimum(self.world.finger_positions(RECEIVER), self.pre_shape[RECEIVER])
         self._gripper(RECEIVER, q_open)
         self._wait(p.hold_time)
-        move = self.hands.with_hands({RECEIVER: self._hand(RECEIVER, held=False)}).plan_cartesian(
+        move = self._plan(
             RECEIVER,
+            "cartesian",
             self._palm_back(RECEIVER, p.retreat_distance),
             self._state(with_object=True),
+            hands={RECEIVER: self._hand(RECEIVER, held=False)},
             segment="withdraw",
         )
         if move.success:  # a hand that cannot withdraw stays open where it is
@@ -860,7 +998,7 @@ class HandoffExecutive:
         r.numbers["withdrawn"] = float(move.success)
         self._wait(p.place_settle_time)
         self._check_robots(HandoffFailure.PLACE_FAILED, "place")
-        e_p, e_r = pose_error(self.world.object.pose(), self.X_WO_target, self.checks.rotations)
+        e_p, e_r = pose_error(self.world.object_pose(), self.X_WO_target, self.checks.rotations)
         r.numbers["position_error"] = e_p
         r.numbers["rotation_error"] = e_r
         if e_p > p.position_tolerance or e_r > p.rotation_tolerance:
@@ -874,12 +1012,6 @@ class HandoffExecutive:
 
 
 _NO_IK = MotionResult(False, RejectionCode.NO_IK, "no receiver IK solution for the palm pose")
-
-
-def _without(planner: MotionPlanner, arm: str) -> MotionPlanner:
-    """The same planner blind to `arm` (no obstacle for the others)."""
-    arms = {n: e for n, e in planner.arms.items() if n != arm}
-    return MotionPlanner(planner.scene, arms, planner.params)
 
 
 def run_handoff(

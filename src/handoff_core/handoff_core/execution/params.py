@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 from handoff_core.errors import PlanningError
 from handoff_core.motion.types import MotionParams
@@ -18,13 +18,26 @@ class ExecutionParams:
 
     Planning: n_hander, k_hander, n_receiver, k_receiver, seed, workers (Algorithm 1,
     the thesis' 70,000 and 6 by default); rank: the first hander rank tried (then down
-    the ranking); lookahead: try first the hander grasps one of whose planned receivers
-    could take the object at the handoff pose and set it down; replan_receivers: re-run the
-    receiver search (n_receiver iterations, the best k_replan grasps) for the hander
-    grasp as it is held, measured in the simulator, instead of using the plan's
-    receivers, which were made for the planned hander grasp; up to receiver_rounds
-    searches (seeds seed, seed + 1, ...) until one gives a grasp the receiver can
-    execute and place.
+    the ranking), or with exact_rank the only one (the evaluation's trial of rank k
+    executes the k-th grasp or fails with NO_HANDER_MOTION); lookahead: try first the
+    hander grasps one of whose planned receivers could take the object at the handoff
+    pose and set it down; replan_receivers: re-run the receiver search (n_receiver
+    iterations, the best k_replan grasps) for the hander grasp as it is held, measured
+    in the simulator, instead of using the plan's receivers, which were made for the
+    planned hander grasp; up to receiver_rounds searches (seeds seed, seed + 1, ...)
+    until one gives a grasp the receiver can execute and place. receiver_overrides:
+    further ReceiverParams fields of those searches (hull_penalized, avoid_hander,
+    weights, ...: how an evaluated method plans its receivers; not the ones set from the
+    fields above).
+
+    The re-plan on the held object (thesis §6.3, `receiver_port`): replan_warm seeds the
+    first search with the plan's receivers moved by the object's measured displacement
+    in the hander's palm, with replan_fraction of n_receiver iterations (later rounds
+    search cold, with the whole budget); replan_ik checks the receiver arm's IK at the
+    object's pose inside the search (an avoid list, §3.2.2). placement: "fixed" presents
+    the object at the scene's handoff pose, "optimize" at the pose where most receiver
+    grasps, weighted by q_r, are reachable with clearance from the hander arm
+    (`placement`).
 
     Motion: approach_distance (both arms' pre-grasp back-off along the palm axis),
     lift_height, retreat_distance (the hander's straight retreat, or the receiver's
@@ -60,10 +73,16 @@ class ExecutionParams:
     k_receiver: int = ReceiverParams().k
     workers: int = 2
     rank: int = 1
+    exact_rank: bool = False
     lookahead: bool = True
     replan_receivers: bool = True
     k_replan: int = 24
     receiver_rounds: int = 3
+    receiver_overrides: dict = field(default_factory=dict)
+    replan_warm: bool = False
+    replan_ik: bool = False
+    replan_fraction: float = 0.25
+    placement: str = "fixed"
     scene: str = DEFAULT_SCENE
     approach_distance: float = 0.08
     lift_height: float = 0.10
@@ -110,7 +129,12 @@ class ExecutionParams:
             "hold_time",
             "place_settle_time",
         )
-        fractions = ("carry_velocity_scale", "carry_acceleration_scale", "min_lift_fraction")
+        fractions = (
+            "carry_velocity_scale",
+            "carry_acceleration_scale",
+            "min_lift_fraction",
+            "replan_fraction",
+        )
         bad = [n for n in positive if not getattr(self, n) > 0]
         bad += [n for n in non_negative if not getattr(self, n) >= 0]
         bad += [n for n in fractions if not 0 < getattr(self, n) <= 1]
@@ -127,7 +151,30 @@ class ExecutionParams:
         for name in ("n_hander", "k_hander", "n_receiver", "k_receiver", "k_replan"):
             if getattr(self, name) < 1:
                 bad.append(f"{name} (< 1)")
+        if not isinstance(self.exact_rank, bool):
+            bad.append("exact_rank (not a bool)")
+        if self.placement not in ("optimize", "fixed"):
+            bad.append(f"placement ({self.placement!r}, not 'optimize' or 'fixed')")
+        bad += self._bad_overrides()
         if bad:
             raise PlanningError(f"execution parameters out of range: {', '.join(bad)}")
         self.motion.validate()
         self.sim.validate()
+
+    def _bad_overrides(self) -> list[str]:
+        """What is wrong with `receiver_overrides` (empty when nothing)."""
+        if not isinstance(self.receiver_overrides, dict):
+            return ["receiver_overrides (not a dict)"]
+        names = {f.name for f in fields(ReceiverParams)} - RECEIVER_FIELDS_SET
+        unknown = sorted(set(self.receiver_overrides) - names)
+        if unknown:
+            return [f"receiver_overrides (not a settable ReceiverParams field: {unknown})"]
+        try:
+            ReceiverParams(**self.receiver_overrides).validate()
+        except PlanningError as exc:
+            return [f"receiver_overrides ({exc})"]
+        return []
+
+
+RECEIVER_FIELDS_SET = frozenset({"n_iterations", "k", "pool", "seed", "target_angle"})
+"""ReceiverParams fields the executive sets itself for a receiver search (no overrides)."""

@@ -74,6 +74,13 @@ class HandoffResult:
     used among the receivers of receiver search `receiver_round` (-1: none);
     X_WO_final: the object's pose at the end; X_WO_target: the final pose it should reach;
     final_position_error [m] / final_rotation_error [rad]: between the two.
+    X_WO_handoff: where the hander presented the object (the pose the carry aimed at),
+    handoff_pose_score: the placement's score of it (`placement`; 0: the fixed pose);
+    object_shift_in_hand [m] / object_turn_in_hand [rad]: how far the object moved in the
+    hander's palm from the planned grasp, measured before the receiver's search;
+    receiver_sources: per receiver search, "planned" (the plan's receivers), "warm" or
+    "cold" (re-planned on the held object), so `receiver_replanned` says whether the
+    receiver grasp used was re-planned.
     """
 
     object: str
@@ -86,6 +93,11 @@ class HandoffResult:
     receiver_index: int = -1
     receiver_round: int = 0
     phases: list[PhaseRecord] = field(default_factory=list)
+    X_WO_handoff: np.ndarray | None = None
+    handoff_pose_score: float = 0.0
+    object_shift_in_hand: float = math.nan
+    object_turn_in_hand: float = math.nan
+    receiver_sources: list[str] = field(default_factory=list)
     X_WO_final: np.ndarray | None = None
     X_WO_target: np.ndarray | None = None
     final_position_error: float = math.nan
@@ -94,6 +106,18 @@ class HandoffResult:
     finger_force: float = math.nan
     sim_time: float = 0.0
     timing: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def receiver_source(self) -> str:
+        """Where the receiver grasp used came from ("planned", "warm", "cold"; "": none)."""
+        if self.receiver_index < 0 or self.receiver_round >= len(self.receiver_sources):
+            return ""
+        return self.receiver_sources[self.receiver_round]
+
+    @property
+    def receiver_replanned(self) -> bool:
+        """The receiver grasp used was re-planned on the held object."""
+        return self.receiver_source in ("warm", "cold")
 
     def phase(self, phase: Phase) -> PhaseRecord | None:
         """The record of `phase`, or None when it was not reached."""
@@ -113,6 +137,14 @@ class HandoffResult:
                 "hander_rank": self.hander_rank,
                 "receiver_index": self.receiver_index,
                 "receiver_round": self.receiver_round,
+                "receiver_source": self.receiver_source,
+                "receiver_replanned": self.receiver_replanned,
+                "handoff_pose": None
+                if self.X_WO_handoff is None
+                else pose_to_dict(self.X_WO_handoff),
+                "handoff_pose_score": self.handoff_pose_score,
+                "object_shift_in_hand": self.object_shift_in_hand,
+                "object_turn_in_hand": self.object_turn_in_hand,
                 "phases": [r.to_dict() for r in self.phases],
                 "final_pose": None if self.X_WO_final is None else pose_to_dict(self.X_WO_final),
                 "target_pose": None if self.X_WO_target is None else pose_to_dict(self.X_WO_target),

@@ -22,7 +22,7 @@ Three check modes share the pair list:
   collision; everything else (table, other arm, the arm's own links and the arm links
   vs the object) as ``EXACT``. For a non-convex object (a BVH mesh, where coal has no
   negative margin) finger-vs-object pairs are switched off and the palm gets no
-  tolerance.
+  tolerance; likewise for a gripper link that is a mesh (a BVH: the Panda hand's).
 """
 
 from __future__ import annotations
@@ -169,7 +169,9 @@ def load_arm_geometry(
     """
     path = Path(urdf_path)
     try:
-        full, collision, _visual = pin.buildModelsFromUrdf(str(path))
+        # package://<name>/... mesh paths resolve beside the URDF (pybullet_data's robots)
+        dirs = [str(path.parent), str(path.parent.parent)]
+        full, collision, _visual = pin.buildModelsFromUrdf(str(path), package_dirs=dirs)
     except (RuntimeError, ValueError) as exc:
         raise RobotError(f"{path}: cannot read URDF collision geometry: {exc}") from None
     names = list(full.names)
@@ -244,7 +246,11 @@ class CollisionChecker:
                 margins[CheckMode.EXACT].append(0.0)
                 approach: float | None = 0.0
                 if ob.kind == "object":
-                    convex = isinstance(ob.geometry, coal.ConvexBase)
+                    # coal's negative margin needs two convex shapes: no BVH object or link
+                    link = arm.geometry.geometryObjects[i].geometry
+                    convex = isinstance(ob.geometry, coal.ConvexBase) and not isinstance(
+                        link, coal.BVHModelBase
+                    )
                     if arm.groups[i] == "finger":
                         approach = -finger_tolerance if convex else None
                     elif arm.groups[i] == "palm" and convex:

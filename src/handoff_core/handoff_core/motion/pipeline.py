@@ -198,6 +198,12 @@ class MotionPlanner:
     def _start(self, arm: str, world: WorldState) -> np.ndarray:
         entry = self.arm(arm)
         q = world.arm_positions.get(arm, entry.home)
+        return self._measured(arm, q, "start configuration")
+
+    def _measured(self, arm: str, q: Sequence[float], what: str) -> np.ndarray:
+        """A measured configuration of `arm`: within `MEASURED_LIMIT_SLACK` outside the
+        limits it is clipped onto them (a joint held against its limit stop), then checked."""
+        entry = self.arm(arm)
         q = np.asarray(q, dtype=float)
         lo, hi = entry.kinematics.lower, entry.kinematics.upper
         if q.shape == (entry.kinematics.nq,) and np.all(np.isfinite(q)):
@@ -205,7 +211,7 @@ class MotionPlanner:
             inside = np.all(q >= lo - slack) and np.all(q <= hi + slack)
             if inside:
                 q = np.clip(q, lo, hi)
-        return self.check_joints(arm, q, "start configuration")
+        return self.check_joints(arm, q, what)
 
     @staticmethod
     def _check_pose(X_BG: np.ndarray) -> np.ndarray:
@@ -270,7 +276,7 @@ class MotionPlanner:
             if other == arm:
                 continue
             q = world.arm_positions.get(other, e.home)
-            q = self.check_joints(other, q, f"configuration of arm {other!r}")
+            q = self._measured(other, q, f"configuration of arm {other!r}")
             hand = self.geometry(other, world.finger_positions.get(other))
             out += hand.as_obstacles(q, X_BW @ e.X_WB, other)
         return out

@@ -1,7 +1,8 @@
-"""The KG-3's under-actuated fingers in PyBullet: pre-shape, open, close until stall.
+"""A gripper's fingers in PyBullet: pre-shape, open, close until stall (any description).
 
-Each finger has one motor; the simulation drives its two joints with PyBullet velocity
-motors whose torque limits are the finger's force budget:
+Each finger has one motor; the simulation drives its joints with PyBullet velocity
+motors whose torque (or force) limits are the finger's force budget. The KG-3's
+under-actuated two-joint fingers:
 
 - tau_p = F * (l_p + r_d) on the proximal joint and tau_d = F * r_d on the distal joint,
   with l_p the proximal phalanx length (joint to joint) and r_d the distance of the
@@ -22,6 +23,15 @@ motors whose torque limits are the finger's force budget:
 With the KG-3 description (l_p = 0.044 m, r_d = 0.022 m) and F = 40 N / 3 = 13.3 N (the
 gripper yaml's `grip_force` over three fingers) the limits are tau_p = 0.88 N m and
 tau_d = 0.29 N m, below the 2 N m joint effort of the URDF.
+
+One-joint fingers (`Underactuation.distal` -1, from a URDF-backed description): a
+prismatic joint (a parallel jaw's finger) closes at `linear_speed` [m/s] with the force
+limit F itself [N], so a stalled jaw presses each pad with F (the description's
+`grip_force` over its fingers: 70 N / 2 for a 70 N jaw); a revolute one with the torque
+F r, r the pad contact's distance from the joint axis. Each finger closes in its
+direction (`Underactuation.direction`: +1 towards its upper limit, -1 towards its
+lower one); speeds of prismatic joints are judged against `stall_speed` scaled by
+`linear_speed / closing_speed`, and their limit margin likewise.
 """
 
 from __future__ import annotations
@@ -38,9 +48,11 @@ IDLE, SHAPING, CLOSING, HOLDING = "idle", "shaping", "closing", "holding"
 
 @dataclass(frozen=True)
 class GripperParams:
-    """Closing behaviour: speeds [rad/s], stall detection [rad/s, s], timeout [s]."""
+    """Closing behaviour: speeds [rad/s; m/s prismatic], stall detection [rad/s, s],
+    timeout [s]."""
 
     closing_speed: float = 1.0
+    linear_speed: float = 0.05  # [m/s], prismatic finger joints
     stall_speed: float = 0.05
     stall_time: float = 0.1
     min_close_time: float = 0.15
@@ -50,39 +62,54 @@ class GripperParams:
 
 @dataclass(frozen=True)
 class FingerGeometry:
-    """Per finger: proximal/distal joint names, l_p [m], r_d [m], free coupling [-]."""
+    """Per finger: proximal/distal joint names (distal None: a one-joint finger), l_p [m],
+    r_d [m] (for a one-joint revolute finger: its pad's lever about the joint), free
+    coupling [-], closing direction (+1 / -1) and whether the motor joint is prismatic."""
 
     proximal: list[str]
-    distal: list[str]
+    distal: list[str | None]
     proximal_length: np.ndarray
     distal_pad: np.ndarray
     free_coupling: np.ndarray
+    direction: np.ndarray | None = None
+    prismatic: np.ndarray | None = None
 
     @classmethod
     def from_model(cls, gripper: GripperModel) -> FingerGeometry:
-        """Read the finger levers from the description (joint origins, distal pad contacts)."""
+        """Read the finger levers from the description (joint origins, pad contacts)."""
         ua = gripper.underactuation
         prox = [gripper.joint_names[i] for i in ua.proximal]
-        dist = [gripper.joint_names[i] for i in ua.distal]
+        dist = [gripper.joint_names[i] if i >= 0 else None for i in ua.distal]
         l_p, r_d = [], []
-        for jd in ua.distal:
-            joint = gripper.joints[jd]
-            l_p.append(float(np.linalg.norm(joint.X_PJ[:3, 3])))
+        for jp, jd in zip(ua.proximal, ua.distal, strict=True):
+            joint = gripper.joints[jd if jd >= 0 else jp]
+            l_p.append(float(np.linalg.norm(joint.X_PJ[:3, 3])) if jd >= 0 else 0.0)
             pads = [
                 float(np.linalg.norm(gripper.p_LC[c][[0, 1]]))
                 for c, link in enumerate(gripper.contact_links)
                 if link == joint.child
             ]
-            if not pads:
+            if not pads and joint.kind != "prismatic":
                 raise GripperError(
                     f"{gripper.source}: no virtual contact on distal link {joint.child!r}"
                 )
-            r_d.append(pads[0])
-        return cls(prox, dist, np.array(l_p), np.array(r_d), np.asarray(ua.free_coupling))
+            r_d.append(pads[0] if pads else 0.0)
+        prismatic = np.array([gripper.joints[j].kind == "prismatic" for j in ua.proximal])
+        return cls(
+            prox,
+            dist,
+            np.array(l_p),
+            np.array(r_d),
+            np.asarray(ua.free_coupling),
+            np.asarray(ua.direction, dtype=float),
+            prismatic,
+        )
 
     def torque_limits(self, finger_force: float) -> tuple[np.ndarray, np.ndarray]:
-        """(tau_p, tau_d) per finger [N m] for a per-finger force F [N]."""
+        """(tau_p, tau_d) per finger [N m; N for a prismatic motor] for a force F [N]."""
         tau_p = finger_force * (self.proximal_length + self.distal_pad)
+        if self.prismatic is not None:
+            tau_p = np.where(self.prismatic, finger_force, tau_p)
         return tau_p, finger_force * self.distal_pad
 
 
@@ -119,11 +146,21 @@ class GripperController:
         self.finger_force = rated_finger_force
         idx = arm.joint_index
         self._prox = [idx[n] for n in self.geometry.proximal]
-        self._dist = [idx[n] for n in self.geometry.distal]
+        self._dist = [None if n is None else idx[n] for n in self.geometry.distal]
         order = {j: k for k, j in enumerate(arm.finger_indices)}
         self._kp = [order[j] for j in self._prox]
-        self._kd = [order[j] for j in self._dist]
         self._upper = gripper.joint_upper.copy()
+        self._lower = gripper.joint_lower.copy()
+        # per finger joint: the closing direction and the speed scale (1, or linear/angular)
+        self._sign = np.ones(len(arm.finger_indices))
+        self._scale = np.ones(len(arm.finger_indices))
+        for f, jp in enumerate(self._prox):
+            joints = [jp] + ([] if self._dist[f] is None else [self._dist[f]])
+            for j in joints:
+                self._sign[order[j]] = self.geometry.direction[f]
+        for k, jt in enumerate(gripper.joints):
+            if jt.kind == "prismatic":
+                self._scale[k] = params.linear_speed / params.closing_speed
         self.q_open = gripper.q_open.copy()
         self.state = IDLE
         self.timed_out = False
@@ -177,10 +214,14 @@ class GripperController:
     def _command(self) -> None:
         """Velocity motors: proximal at the closing speed, distal coupled or at full speed."""
         tau_p, tau_d = self.geometry.torque_limits(self.finger_force)
-        w = self.params.closing_speed
         for f in range(len(self._prox)):
+            w = self.geometry.direction[f] * self.params.closing_speed
+            if self.geometry.prismatic[f]:
+                w = self.geometry.direction[f] * self.params.linear_speed
             rate = w if self._blocked[f] else self.geometry.free_coupling[f] * w
-            motors = ((self._prox[f], w, tau_p[f]), (self._dist[f], rate, tau_d[f]))
+            motors = [(self._prox[f], w, tau_p[f])]
+            if self._dist[f] is not None:
+                motors.append((self._dist[f], rate, tau_d[f]))
             for joint, speed, torque in motors:
                 self.client.setJointMotorControl2(
                     self.arm.id,
@@ -200,8 +241,10 @@ class GripperController:
         if self._window < p.stall_time:
             return
         q = self.positions()
-        speed = np.abs(q - self._window_q) / self._window
-        free = q < self._upper - 1e-2  # joints not at their closing limit
+        speed = np.abs(q - self._window_q) / self._window / self._scale
+        # joints not at their closing limit (the upper one, or the lower one closing down)
+        margin = 1e-2 * self._scale
+        free = np.where(self._sign > 0, q < self._upper - margin, q > self._lower + margin)
         self._window, self._window_q = 0.0, q
         if self.state == SHAPING:
             self._settled = bool(np.all(speed < p.stall_speed))

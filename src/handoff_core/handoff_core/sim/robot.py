@@ -68,12 +68,12 @@ class SimArm:
             ji = client.getJointInfo(self.id, j)
             jname, lname = ji[1].decode(), ji[12].decode()
             self.link_index[lname] = j
-            if ji[2] == client.JOINT_REVOLUTE:
+            if ji[2] in (client.JOINT_REVOLUTE, client.JOINT_PRISMATIC):
                 self.joint_index[jname] = j
                 info[jname] = ji
         missing = [n for n in [*arm_joint_names, *gripper.joint_names] if n not in self.joint_index]
         if missing:
-            raise SceneError(f"{urdf}: arm {name!r} lacks the revolute joints {missing}")
+            raise SceneError(f"{urdf}: arm {name!r} lacks the movable joints {missing}")
         if gripper.palm_link not in self.link_index:
             raise SceneError(f"{urdf}: no palm link {gripper.palm_link!r}")
         self.arm_joint_names = list(arm_joint_names)

@@ -1,0 +1,1 @@
+"""handoff_executive: the /execute_handoff action, the whole handoff executed over the graph."""

@@ -1,0 +1,13 @@
+"""The evaluation harness: Chapter 5 of the thesis redone by physics (issue 13).
+
+For each object, seed and method Algorithm 1 plans once; the handoff is then executed
+for every hander rank 1..K_h on that plan (`ExecutionParams.exact_rank`: rank k is the
+k-th grasp), and every trial is appended to `DIR/results.jsonl`.
+
+Modules: `spec` (TrialSpec, the protocol), `methods` (thesis, baseline, ablations),
+`store` (the JSONL store and the plan files), `trial` (plan one group, run one trial:
+the functions the workers run), `runner` (a process pool or a Dask cluster, progress,
+resumption), `stats` (Wilson interval, Spearman's rho), `report` (tables and figures,
+`docs/evaluation.md`), `render` (the grasp pairs as images), `cli` / `report_cli` /
+`render_cli` (`handoff evaluate`, `handoff report`, `handoff render`).
+"""

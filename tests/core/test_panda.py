@@ -1,0 +1,100 @@
+"""The Franka Emika Panda from the URDF inside the pybullet package (issue 11): 7-DOF IK
+in Pinocchio with its redundancy resolved toward a rest posture."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pybullet_data
+import pytest
+
+from handoff_core.arm import load_arm
+
+PANDA = Path(pybullet_data.getDataPath()) / "franka_panda" / "panda.urdf"
+REST = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])  # Franka's "ready" posture
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return load_arm(PANDA, "panda_hand")
+
+
+def test_the_panda_is_a_seven_joint_arm_up_to_its_hand(panda):
+    assert panda.joint_names == [f"panda_joint{i}" for i in range(1, 8)]
+    assert panda.reach == pytest.approx(0.855, abs=0.02)  # shoulder to hand
+
+
+def test_seven_dof_ik_reaches_the_pose_and_stays_near_the_rest_posture(panda):
+    rng = np.random.default_rng(1)
+    plain, rested = [], []
+    for k in range(12):
+        q_target = panda.clip(REST + rng.normal(0.0, 0.5, 7))
+        X = panda.fk(q_target)
+        free = panda.ik(X, rng=np.random.default_rng(k))
+        near = panda.ik(X, rest=REST, rng=np.random.default_rng(k))
+        assert free.success and near.success, (free.reason, near.reason)
+        X_near = panda.fk(near.q)
+        assert np.linalg.norm(X_near[:3, 3] - X[:3, 3]) <= 1e-3
+        assert np.all(near.q >= panda.lower) and np.all(near.q <= panda.upper)
+        plain.append(np.linalg.norm(free.q - REST))
+        rested.append(np.linalg.norm(near.q - REST))
+    # the redundancy goes to the rest posture: closer to it than the target's own joints
+    assert np.median(rested) < 0.5 * np.median(plain)
+    assert np.median(rested) < 1.2
+
+
+def test_the_panda_dh_description_is_the_pybullet_urdf(panda):
+    from handoff_core.gripper import load_gripper
+    from handoff_core.paths import config_path
+    from handoff_core.robot_description import dh_forward, load_arm_description
+
+    described = load_arm_description(config_path("robots/panda.yaml"))
+    flange = load_arm(PANDA, "panda_link8")
+    hand = load_gripper(config_path("grippers/panda_hand.yaml"))
+    assert [j.name for j in described.joints] == panda.joint_names
+    np.testing.assert_allclose([j.lower for j in described.joints], panda.lower)
+    np.testing.assert_allclose([j.upper for j in described.joints], panda.upper)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q = rng.uniform(panda.lower, panda.upper)
+        X_Bn = dh_forward(described, q)
+        np.testing.assert_allclose(X_Bn, flange.fk(q), atol=1e-9)
+        # the mount puts G on panda_hand's frame, as the hand description does
+        np.testing.assert_allclose(X_Bn @ described.X_nG, panda.fk(q), atol=1e-9)
+    assert hand.palm_link == "panda_hand"
+
+
+def test_the_panda_collision_model_is_its_meshes_as_coal_bvhs():
+    from handoff_core.motion.collision import load_arm_geometry
+
+    arm = [f"panda_joint{i}" for i in range(1, 8)]
+    fingers = {"panda_finger_joint1": 0.04, "panda_finger_joint2": 0.04}
+    geometry = load_arm_geometry(PANDA, arm, "panda_hand", fingers, ["panda_leftfinger"])
+    kinds = {type(o.geometry).__name__ for o in geometry.geometry.geometryObjects}
+    assert kinds == {"BVHModelOBBRSS"} and len(geometry.geometry.geometryObjects) == 11
+
+
+PANDA_HAND = {"panda_finger_joint1", "panda_finger_joint2"}
+KG3 = {f"kg3_{f}_{p}_joint" for f in ("thumb", "index", "pinkie") for p in ("proximal", "distal")}
+
+
+@pytest.mark.parametrize(
+    "scene, hander, receiver, n_hander",
+    [("jaco_to_panda", KG3, PANDA_HAND, 6000), ("panda_to_jaco", PANDA_HAND, KG3, 10000)],
+)
+def test_the_jaco_and_the_panda_hand_over_in_a_plan(capsys, scene, hander, receiver, n_hander):
+    import json
+
+    from handoff_core import cli
+
+    argv = ["plan", "--scene", f"scenes/{scene}.yaml", "--object", "cube", "--pairs"]
+    small = ["--n-hander", str(n_hander), "--k-hander", "2", "--n-receiver", "20000"]
+    small += ["--k-receiver", "2"]
+    assert cli.main([*argv, *small, "--json", "--quiet", "--workers", "1"]) in (0, 1)
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["grasps"] and set(doc["grasps"][0]["finger_joints"]) == hander
+    assert doc["grasps"][0]["ik_feasible"]  # the hander arm (6 or 7 joints) reaches it
+    receivers = [r for g in doc["grasps"] for r in g["receivers"]]
+    assert receivers, f"no receiving grasp in {scene}"
+    assert set(receivers[0]["finger_joints"]) == receiver
