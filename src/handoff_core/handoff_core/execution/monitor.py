@@ -57,6 +57,16 @@ class PhaseStats:
         return self.support_contact_steps > 0
 
 
+def support_contacts(world: SimWorld, floor: int | None) -> list[str]:
+    """ "table" and/or "floor" (the body `floor`, if any) when the object touches them now."""
+    if world.object is None:
+        return []
+    out = ["table"] if world.object_on_table() else []
+    if floor is not None and world.client.getContactPoints(floor, world.object.id):
+        out.append("floor")
+    return out
+
+
 class StepMonitor:
     """Observes a `SimWorld` with two arms, its table, a floor body and the object."""
 
@@ -125,16 +135,7 @@ class StepMonitor:
 
     def support_contacts(self) -> list[str]:
         """ "table" and/or "floor" when the object touches them now."""
-        if self.world.object is None:
-            return []
-        out = []
-        if self.client.getContactPoints(self.world.table, self.world.object.id):
-            out.append("table")
-        if self.floor is not None and self.client.getContactPoints(
-            self.floor, self.world.object.id
-        ):
-            out.append("floor")
-        return out
+        return support_contacts(self.world, self.floor)
 
     def after_step(self) -> None:
         """Record the step that has just been simulated."""

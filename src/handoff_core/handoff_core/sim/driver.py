@@ -62,7 +62,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from handoff_core.errors import HandoffError, TrajectoryError
-from handoff_core.execution.monitor import PhaseStats, StepMonitor
+from handoff_core.execution.monitor import PhaseStats, StepMonitor, support_contacts
 from handoff_core.execution.ports import create_floor
 from handoff_core.motion.trajectory import Trajectory
 from handoff_core.objects import GraspObject
@@ -490,16 +490,7 @@ class SimDriver:
 
     def support_contacts(self, world: SimWorld) -> list[str]:
         """ "table" and/or "floor" when the object touches them now (simulation thread)."""
-        if self._monitor is not None:
-            return self._monitor.support_contacts()
-        out = ["table"] if world.object_on_table() else []
-        if (
-            world.object is not None
-            and self._floor is not None
-            and world.client.getContactPoints(self._floor, world.object.id)
-        ):
-            out.append("floor")
-        return out
+        return support_contacts(world, self._floor)
 
     # ------------------------------------------------------------------ simulation thread
     def _emit(
