@@ -8,6 +8,8 @@ IK is Levenberg-Marquardt on the SE(3) log error e = log(X_BT^-1 X_BG*) (the tip
 error in its own frame), damped with lambda = lambda0 + w |e|^2, steps clamped to the
 joint limits, restarted from random configurations within the limits until it converges
 to `position_tolerance` [m] and `rotation_tolerance` [rad] or the restarts run out.
+Each descent runs compiled (`ik_kernel`, for serial revolute chains) or, as the
+reference, with Pinocchio's calls (`backend`); the random starts are drawn here for both.
 
 A redundant arm (more joints than the pose's 6, the Panda's 7) resolves its redundancy
 toward a rest posture q_rest when one is given (`ik(..., rest=)`): the descent starts
@@ -26,7 +28,11 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from handoff_core import ik_kernel
 from handoff_core.errors import RobotError
+
+IK_BACKENDS = ("numba", "pinocchio")
+"""`ArmModel.backend`: the compiled descent (`ik_kernel`) or the Pinocchio reference."""
 
 
 @dataclass(frozen=True)
@@ -56,12 +62,19 @@ class ArmModel:
     REST_GAIN = 0.5
     REST_STEPS = 50
 
-    def __init__(self, model: pin.Model, tip_frame: str, source: Path) -> None:
+    def __init__(
+        self, model: pin.Model, tip_frame: str, source: Path, backend: str = "numba"
+    ) -> None:
+        if backend not in IK_BACKENDS:
+            raise RobotError(f"unknown IK backend {backend!r}; choose from {IK_BACKENDS}")
         self.model = model
         self.data = model.createData()
         self.source = source
         self.tip_frame = tip_frame
         self.tip_id = model.getFrameId(tip_frame)
+        self.chain = ik_kernel.IkChain.from_model(model, self.tip_id)
+        # the compiled descent serves every serial revolute chain; others keep Pinocchio's
+        self.backend = backend if self.chain is not None else "pinocchio"
         self.joint_names: list[str] = list(model.names)[1:]
         self.lower = np.array(model.lowerPositionLimit, dtype=float)
         self.upper = np.array(model.upperPositionLimit, dtype=float)
@@ -217,9 +230,19 @@ class ArmModel:
         rest: np.ndarray | None = None,
     ) -> tuple[np.ndarray, float, float, int]:
         """One Levenberg-Marquardt descent from q; returns (q, position err, rotation err, its)."""
+        max_stall = self.LM_STALL if stall is None else stall
+        if self.backend == "numba":
+            c = self.chain
+            q, pe, re, it = ik_kernel.solve(
+                c.X_PJ, c.axes, c.X_JT, np.ascontiguousarray(oMdes.homogeneous),
+                np.array(q, dtype=float),
+                self.lower, self.upper, tol_p, tol_r, max_it, max_stall,
+                q if rest is None else rest, rest is not None, self.LM_DAMPING0,
+                self.LM_DAMPING, self.LM_MAX_STEP, self.REST_GAIN, self.REST_STEPS,
+            )  # fmt: skip
+            return q, float(pe), float(re), int(it)
         model, data, fid = self.model, self.data, self.tip_id
         eye = np.eye(6)
-        max_stall = self.LM_STALL if stall is None else stall
         prev = np.inf
         n_stall = 0
         pe = re = np.inf
@@ -315,8 +338,11 @@ class ArmModel:
         return best
 
 
-def load_arm(urdf_path: str | Path, tip_frame: str) -> ArmModel:
+def load_arm(urdf_path: str | Path, tip_frame: str, backend: str = "numba") -> ArmModel:
     """Load a URDF with Pinocchio and keep only the joints between the root and `tip_frame`.
+
+    `backend`: the IK descent, compiled (`ik_kernel`, the default) or Pinocchio's (the
+    reference; both take the same steps, tests/core/test_ik_kernel.py).
 
     Raises RobotError for a missing or malformed URDF, an unknown tip frame, or arm joints
     that are not single-coordinate (e.g. URDF `continuous`).
@@ -345,4 +371,4 @@ def load_arm(urdf_path: str | Path, tip_frame: str) -> ArmModel:
         model.upperPositionLimit <= model.lowerPositionLimit
     ):
         raise RobotError(f"{path}: every arm joint needs finite limits with lower < upper")
-    return ArmModel(model, tip_frame, path)
+    return ArmModel(model, tip_frame, path, backend)

@@ -691,6 +691,9 @@ def warm() -> None:
     mesh_distances(
         f8((2, 3)), *tri, np.ones((1, 7, 3)), f8((1, 3)), np.ones(1), f8((1, 3)), np.ones(1)
     )
+    from handoff_core import ik_kernel  # the arm's IK descent (arm.ArmModel)
+
+    ik_kernel.warm()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,313 @@
+"""Compiled inverse kinematics of a serial revolute arm (numba), thesis §3.2.2.
+
+The same Levenberg-Marquardt descent as `arm.ArmModel` does with Pinocchio (its module
+docstring), in one compiled call per start instead of about ten Pinocchio and numpy
+calls per iteration. The chain is read once from the Pinocchio model (`IkChain.from_model`):
+per joint i its placement in its parent X_PJi (4, 4) and its unit axis a_i in its own
+frame, and the tip T's placement X_JnT in the last joint. Then, with every quantity as
+Pinocchio defines it:
+
+- forward kinematics X_BJi = X_BJ(i-1) X_PJi Rot(a_i, q_i), X_BT = X_BJn X_JnT;
+- the tip Jacobian in the tip frame (Pinocchio's LOCAL), column i
+  [R_BT^T (w_i x (p_BT - p_BJi)); R_BT^T w_i] with w_i = R_BJi a_i;
+- the error e = log6(X_BT^-1 X_BT*) ([v; w], Pinocchio's order) and its Jacobian
+  Jlog6 (the SE(3) log's, in closed form), Je = Jlog6(X_BT*^-1 X_BT) J.
+
+`ArmModel` keeps drawing the random starts, so both implementations take the same
+starts from the same generator; tests/core/test_ik_kernel.py checks the pieces against
+Pinocchio (log6, Jlog6, the frame Jacobian) and whole solves against the reference.
+
+Lengths in metres, angles in radians.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+_AXES = {"RX": (1.0, 0.0, 0.0), "RY": (0.0, 1.0, 0.0), "RZ": (0.0, 0.0, 1.0)}
+
+
+@dataclass(frozen=True)
+class IkChain:
+    """A serial revolute chain: X_PJ (n, 4, 4) joint placements, axes (n, 3), X_JT (4, 4)."""
+
+    X_PJ: np.ndarray
+    axes: np.ndarray
+    X_JT: np.ndarray
+
+    @classmethod
+    def from_model(cls, model, tip_id: int) -> IkChain | None:
+        """The chain of a Pinocchio model whose joints 1..n form one serial chain of
+        revolute joints ending at the tip frame's joint; None for any other model (the
+        Pinocchio implementation then serves)."""
+        n = model.njoints - 1
+        if n == 0 or model.frames[tip_id].parentJoint != n:
+            return None
+        X_PJ, axes = np.zeros((n, 4, 4)), np.zeros((n, 3))
+        for i in range(1, n + 1):
+            if model.parents[i] != i - 1:
+                return None
+            joint = model.joints[i]
+            kind = joint.shortname().replace("JointModel", "")
+            if kind in _AXES:
+                axis = np.array(_AXES[kind])
+            elif kind == "RevoluteUnaligned":
+                axis = np.array(joint.extract().axis, dtype=float)
+            else:
+                return None
+            X_PJ[i - 1] = model.jointPlacements[i].homogeneous
+            axes[i - 1] = axis / np.linalg.norm(axis)
+        return cls(X_PJ, axes, np.array(model.frames[tip_id].placement.homogeneous))
+
+
+@njit(cache=True)
+def _skew(v):
+    S = np.zeros((3, 3))
+    S[0, 1], S[0, 2], S[1, 2] = -v[2], v[1], -v[0]
+    S[1, 0], S[2, 0], S[2, 1] = v[2], -v[1], v[0]
+    return S
+
+
+@njit(cache=True)
+def _rotation(axis, angle):
+    """Rot(axis, angle) (3, 3), Rodrigues' formula."""
+    st, vt = math.sin(angle), 1.0 - math.cos(angle)
+    x, y, z = axis[0], axis[1], axis[2]
+    R = np.empty((3, 3))
+    R[0, 0], R[0, 1], R[0, 2] = 1.0 - vt * (y * y + z * z), vt * x * y - st * z, vt * x * z + st * y
+    R[1, 0], R[1, 1], R[1, 2] = vt * x * y + st * z, 1.0 - vt * (x * x + z * z), vt * y * z - st * x
+    R[2, 0], R[2, 1], R[2, 2] = vt * x * z - st * y, vt * y * z + st * x, 1.0 - vt * (x * x + y * y)
+    return R
+
+
+@njit(cache=True)
+def _compose(X, Y):
+    """X Y of two rigid transforms (4, 4), by hand: numba's @ calls BLAS on tiny arrays."""
+    Z = np.zeros((4, 4))
+    for i in range(3):
+        for j in range(4):
+            Z[i, j] = X[i, 0] * Y[0, j] + X[i, 1] * Y[1, j] + X[i, 2] * Y[2, j]
+        Z[i, 3] += X[i, 3]
+    Z[3, 3] = 1.0
+    return Z
+
+
+@njit(cache=True)
+def chain_fk(X_PJ, axes, X_JT, q):
+    """(p_BJ (n, 3) joint origins, w_B (n, 3) joint axes, X_BT (4, 4)) at q (n,)."""
+    n = q.shape[0]
+    p, w = np.zeros((n, 3)), np.zeros((n, 3))
+    X = np.eye(4)
+    M = np.eye(4)
+    for i in range(n):
+        X = _compose(X, X_PJ[i])
+        for r in range(3):
+            p[i, r] = X[r, 3]
+            w[i, r] = X[r, 0] * axes[i, 0] + X[r, 1] * axes[i, 1] + X[r, 2] * axes[i, 2]
+        M[:3, :3] = _rotation(axes[i], q[i])
+        X = _compose(X, M)
+    return p, w, _compose(X, X_JT)
+
+
+@njit(cache=True)
+def local_jacobian(p, w, X_BT):
+    """The tip's frame Jacobian (6, n) in the tip frame ([linear; angular])."""
+    n = p.shape[0]
+    J = np.zeros((6, n))
+    for i in range(n):
+        dx, dy, dz = X_BT[0, 3] - p[i, 0], X_BT[1, 3] - p[i, 1], X_BT[2, 3] - p[i, 2]
+        vx = w[i, 1] * dz - w[i, 2] * dy
+        vy = w[i, 2] * dx - w[i, 0] * dz
+        vz = w[i, 0] * dy - w[i, 1] * dx
+        for r in range(3):  # R_BT^T v: the columns of R_BT
+            J[r, i] = X_BT[0, r] * vx + X_BT[1, r] * vy + X_BT[2, r] * vz
+            J[3 + r, i] = X_BT[0, r] * w[i, 0] + X_BT[1, r] * w[i, 1] + X_BT[2, r] * w[i, 2]
+    return J
+
+
+@njit(cache=True)
+def log3(R):
+    """The rotation vector (3,) of R (3, 3) and its angle theta [rad] in [0, pi]."""
+    c = min(1.0, max(-1.0, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)))
+    vee = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    theta = math.atan2(0.5 * math.sqrt((vee**2).sum()), c)  # acos loses half the digits at pi
+    if theta < 1e-4:
+        return 0.5 * (1.0 + theta * theta / 6.0) * vee, theta
+    if math.pi - theta > 1e-3:
+        return (0.5 * theta / math.sin(theta)) * vee, theta
+    # near pi, vee vanishes: the axis from the symmetric part, (R + R^T)/2 = c I + (1 - c) a a^T
+    B = (0.5 * (R + R.T) - c * np.eye(3)) / (1.0 - c)
+    k = 0
+    for j in range(1, 3):
+        if B[j, j] > B[k, k]:
+            k = j
+    a = B[:, k] / math.sqrt(max(B[k, k], 1e-300))
+    if a @ vee < 0.0:
+        a = -a
+    return theta * a, theta
+
+
+@njit(cache=True)
+def _coefficients(theta):
+    """alpha, beta, beta'/theta of the SE(3) log's closed forms."""
+    t2 = theta * theta
+    if theta < 0.1:  # series: the closed forms cancel catastrophically near 0
+        t4 = t2 * t2
+        beta = 1.0 / 12.0 + t2 / 720.0 + t4 / 30240.0 + t4 * t2 / 1209600.0
+        return 1.0 - beta * t2, beta, 1.0 / 360.0 + t2 / 7560.0 + t4 / 201600.0
+    st, ct = math.sin(theta), math.cos(theta)
+    inv = 1.0 / (2.0 * (1.0 - ct))
+    alpha = theta * st * inv
+    beta = 1.0 / t2 - st / theta * inv
+    beta_dot_over_theta = -2.0 / (t2 * t2) + (1.0 + st / theta) * inv / t2
+    return alpha, beta, beta_dot_over_theta
+
+
+@njit(cache=True)
+def log6(X):
+    """[v; w] (6,), the twist whose exponential is X (4, 4)."""
+    w, theta = log3(np.ascontiguousarray(X[:3, :3]))
+    p = np.ascontiguousarray(X[:3, 3])
+    alpha, beta, _ = _coefficients(theta)
+    out = np.zeros(6)
+    out[:3] = alpha * p - 0.5 * np.cross(w, p) + beta * (w @ p) * w
+    out[3:] = w
+    return out
+
+
+@njit(cache=True)
+def jlog6(X):
+    """d log6(X) / d (right perturbation) (6, 6), Pinocchio's Jlog6.
+
+    [[A, C A], [0, A]] with A = Jlog3(w) = alpha I + beta w w^T + [w]/2 and
+    C = d(V^-1(w) p)/dw = (alpha'/theta) p w^T + [p]/2 + (beta'/theta)(w.p) w w^T
+    + beta w p^T + beta (w.p) I, where alpha'/theta = -(theta^2 beta'/theta + 2 beta).
+    """
+    w, theta = log3(np.ascontiguousarray(X[:3, :3]))
+    p = np.ascontiguousarray(X[:3, 3])
+    alpha, beta, bdot = _coefficients(theta)
+    A = alpha * np.eye(3) + beta * np.outer(w, w) + 0.5 * _skew(w)
+    wp = w @ p
+    v = bdot * wp * w - (theta * theta * bdot + 2.0 * beta) * p
+    C = np.outer(v, w) + beta * np.outer(w, p) + wp * beta * np.eye(3) + 0.5 * _skew(p)
+    J = np.zeros((6, 6))
+    J[:3, :3] = A
+    J[3:, 3:] = A
+    J[:3, 3:] = C @ A
+    return J
+
+
+@njit(cache=True)
+def _inverse(X):
+    out = np.eye(4)
+    out[:3, :3] = X[:3, :3].T
+    out[:3, 3] = -(X[:3, :3].T @ X[:3, 3])
+    return out
+
+
+@njit(cache=True)
+def _task(X_PJ, axes, X_JT, q, X_des):
+    """err (6,), Je (6, n), position and rotation errors at q (`arm.ArmModel._solve`)."""
+    p, w, X = chain_fk(X_PJ, axes, X_JT, q)
+    iMd = _compose(_inverse(X), X_des)
+    err = log6(iMd)
+    Je = jlog6(_inverse(iMd)) @ local_jacobian(p, w, X)
+    pe = math.sqrt(((X_des[:3, 3] - X[:3, 3]) ** 2).sum())
+    re = math.sqrt((err[3:] ** 2).sum())
+    return err, Je, pe, re
+
+
+@njit(cache=True)
+def _null_pull(Je, damping, q, rest, gain):
+    pull = gain * (rest - q)
+    return pull - Je.T @ np.linalg.solve(Je @ Je.T + damping, Je @ pull)
+
+
+@njit(cache=True)
+def _toward_rest(X_PJ, axes, X_JT, X_des, q, rest, lower, upper, tol_p, tol_r, gain, damp0, steps):
+    pe = re = 0.0
+    damping = damp0 * np.eye(6)
+    spent = True
+    for _ in range(steps):
+        err, Je, _, _ = _task(X_PJ, axes, X_JT, q, X_des)
+        dq = _null_pull(Je, damping, q, rest, gain)
+        dq += Je.T @ np.linalg.solve(Je @ Je.T + damping, err)
+        if np.abs(dq).max() < 1e-4:
+            spent = False
+            break
+        q_new = np.minimum(np.maximum(q + dq, lower), upper)
+        _, _, X = chain_fk(X_PJ, axes, X_JT, q_new)
+        pe_new = math.sqrt(((X_des[:3, 3] - X[:3, 3]) ** 2).sum())
+        rv, _ = log3(np.ascontiguousarray(X[:3, :3].T) @ np.ascontiguousarray(X_des[:3, :3]))
+        re_new = math.sqrt((rv**2).sum())
+        if pe_new > tol_p or re_new > tol_r:
+            spent = False
+            break
+        q, pe, re = q_new, pe_new, re_new
+    if spent:
+        return q, pe, re
+    _, _, X = chain_fk(X_PJ, axes, X_JT, q)
+    rv, _ = log3(np.ascontiguousarray(X[:3, :3].T) @ np.ascontiguousarray(X_des[:3, :3]))
+    return q, math.sqrt(((X_des[:3, 3] - X[:3, 3]) ** 2).sum()), math.sqrt((rv**2).sum())
+
+
+@njit(cache=True)
+def solve(
+    X_PJ, axes, X_JT, X_des, q, lower, upper, tol_p, tol_r, max_it, max_stall,
+    rest, use_rest, damp0, damp, max_step, gain, rest_steps,
+):  # fmt: skip
+    """One Levenberg-Marquardt descent from q: (q, position err [m], rotation err [rad],
+    iterations), exactly `arm.ArmModel._solve`'s steps (`rest` used when `use_rest`)."""
+    prev = np.inf
+    n_stall = 0
+    pe = re = np.inf
+    eye = np.eye(6)
+    it = 0
+    for it in range(1, max_it + 1):
+        err, Je, pe, re = _task(X_PJ, axes, X_JT, q, X_des)
+        if pe <= tol_p and re <= tol_r:
+            if use_rest:
+                q, pe, re = _toward_rest(
+                    X_PJ, axes, X_JT, X_des, q, rest, lower, upper, tol_p, tol_r, gain,
+                    damp0, rest_steps,
+                )  # fmt: skip
+            return q, pe, re, it
+        e2 = err @ err
+        n_stall = n_stall + 1 if e2 > 0.95 * prev else 0
+        if n_stall >= max_stall:
+            break
+        prev = min(prev, e2)
+        damping = (damp0 + damp * e2) * eye
+        dq = Je.T @ np.linalg.solve(Je @ Je.T + damping, err)
+        if use_rest:
+            dq += _null_pull(Je, damping, q, rest, gain)
+        blocked = ((q <= lower) & (dq < 0.0)) | ((q >= upper) & (dq > 0.0))
+        if blocked.any():
+            for j in range(q.shape[0]):
+                if blocked[j]:
+                    Je[:, j] = 0.0
+            dq = Je.T @ np.linalg.solve(Je @ Je.T + damping, err)
+        step = np.abs(dq).max()
+        if step > max_step:
+            dq *= max_step / step
+        q = np.minimum(np.maximum(q + dq, lower), upper)
+    return q, pe, re, it
+
+
+def warm() -> None:
+    """Compile the kernels into numba's cache (a two-joint chain)."""
+    X_PJ = np.stack([np.eye(4), np.eye(4)])
+    X_PJ[1, 0, 3] = 0.3
+    axes = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
+    X_JT = np.eye(4)
+    X_JT[0, 3] = 0.2
+    q = np.zeros(2)
+    _, _, X = chain_fk(X_PJ, axes, X_JT, np.array([0.3, 0.2]))
+    lim = np.full(2, math.pi)
+    for use_rest in (False, True):
+        solve(X_PJ, axes, X_JT, X, q, -lim, lim, 1e-3, 1e-2, 5, 8, q, use_rest,
+              1e-6, 0.05, 0.6, 0.5, 5)  # fmt: skip
