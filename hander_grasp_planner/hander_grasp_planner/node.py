@@ -62,6 +62,13 @@ PARAMETERS = [
     ParameterSpec("arm", "hander", "Scene arm that executes the hander grasp."),
     *parameters.search_specs(HanderParams(), ROLE, SEARCH),
     *parameters.weight_specs(WEIGHTS),
+    ParameterSpec(
+        "handoff_ik",
+        HanderParams().handoff_ik,
+        "Require the hander arm's IK at the scene's handoff pose (handoff.X_WO) as well as at "
+        "the pick, in the avoid-list check and the final filter (false: at the pick only, "
+        "as in the thesis §3.2.2).",
+    ),
     ParameterSpec("progress_period", 1.0, "Seconds between progress log lines.", 0.0, 3600.0),
     ParameterSpec(
         "receiver_services",
@@ -134,7 +141,9 @@ class HanderGraspPlannerNode(Node):
             kwargs["k"] = request.k_hander
         if request.seed >= 0:
             kwargs["seed"] = request.seed
-        params = HanderParams(**kwargs, weights=parameters.weights_from(p, WEIGHTS))
+        params = HanderParams(
+            **kwargs, weights=parameters.weights_from(p, WEIGHTS), handoff_ik=p["handoff_ik"]
+        )
         try:
             params.validate()
         except ParameterError as exc:

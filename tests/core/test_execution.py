@@ -2,7 +2,8 @@
 monitors, planning with a held object, the final pose and the `handoff execute` CLI.
 
 The physical tests share one plan (Algorithm 1 for the cube at a small n, made by the
-full handoff of `cube_handoff` for the object as it settled) and run one handoff each.
+full handoff of `cube_handoff` for the object as it settled; two use it made with the
+hander's IK at the pick only, `pick_only_plan`) and run one handoff each.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from handoff_core.algorithm1 import plan_handoff
 from handoff_core.errors import PlanningError
 from handoff_core.execution import (
     PHASES,
@@ -34,10 +36,13 @@ from handoff_core.execution.final_pose import (
     pose_error,
     symmetries,
 )
+from handoff_core.hander_planner import HanderPlanner
 from handoff_core.motion import CheckMode, MotionPlanner
 from handoff_core.motion.types import WorldState
 from handoff_core.objects import load_object
+from handoff_core.params import HanderParams, ReceiverParams
 from handoff_core.paths import config_path
+from handoff_core.receiver_planner import ReceiverPlanner
 from handoff_core.results import ReceiverPair
 from handoff_core.scene import load_scene
 from handoff_core.sim.world import SimParams
@@ -67,6 +72,28 @@ def cube_handoff():
 @pytest.fixture(scope="module")
 def cube_plan(cube_handoff):
     return cube_handoff[0].plan
+
+
+@pytest.fixture(scope="module")
+def pick_only_plan(cube_handoff, scene):
+    """`cube_plan` with the hander's IK checked at the pick only (issue 13's handoff IK
+    off, the thesis' planner): the plan these tests were written for. Its first grasps
+    reach the moved handoff pose below, and the receiver arm reaches their palm poses."""
+    ex = cube_handoff[0]
+    p = ex.params
+    return plan_handoff(
+        HanderPlanner.from_scene(scene, "hander"),
+        ReceiverPlanner.from_scene(scene, "receiver"),
+        ex.obj,
+        invert_pose(scene.arm("hander").X_WB) @ ex.X_WO_rest,
+        HanderParams(n_iterations=p.n_hander, k=p.k_hander, seed=p.seed, handoff_ik=False),
+        ReceiverParams(
+            n_iterations=p.n_receiver,
+            k=p.k_receiver,
+            seed=p.seed,
+            target_angle=scene.target_angle(),
+        ),
+    )
 
 
 def scene_with_handoff_at(tmp_path, position: list[float]) -> str:
@@ -124,11 +151,11 @@ def test_fingers_too_weak_fail_the_hander_grasp(cube_plan):
     assert not r.success and r.message
 
 
-def test_handoff_pose_out_of_the_receivers_reach(cube_plan, tmp_path):
+def test_handoff_pose_out_of_the_receivers_reach(pick_only_plan, tmp_path):
     """The hander presents the cube 0.95 m from the receiver's shoulder (reach 0.86 m)."""
     scene_file = scene_with_handoff_at(tmp_path, [0.2, 0.3, 0.95])
     ex = HandoffExecutive("cube", params(scene=scene_file))
-    r = ex.run(cube_plan)
+    r = ex.run(pick_only_plan)
     assert r.failure is HandoffFailure.NO_RECEIVER_MOTION, r.message
     assert r.failed_phase is Phase.RECEIVER_GRASP
     assert [rec.success for rec in r.phases] == [True, True, False]
@@ -138,11 +165,11 @@ def test_handoff_pose_out_of_the_receivers_reach(cube_plan, tmp_path):
 
 
 @pytest.mark.parametrize("avoids", [False, True], ids=["blind", "planned"])
-def test_receiver_forced_through_the_hander_fingers(cube_plan, avoids):
+def test_receiver_forced_through_the_hander_fingers(pick_only_plan, avoids):
     """The receiver is given the hander's own grasp. Planned blind, its approach runs into
     the hander's hand (PyBullet contact); planned with the hander as an obstacle, it is
     refused before moving. Either way: RECEIVER_APPROACH_COLLISION."""
-    forced = copy.deepcopy(cube_plan)
+    forced = copy.deepcopy(pick_only_plan)
     for g in forced.grasps:
         g.receivers = [ReceiverPair(copy.deepcopy(g.hander), True, 0.0, -1.0)]
     p = params(replan_receivers=False, lookahead=False, receiver_avoids_hander=avoids)

@@ -4,19 +4,21 @@ from __future__ import annotations
 
 import json
 import re
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from handoff_core.cli import main as cli_main
 from handoff_core.errors import PlanningError
-from handoff_core.hander_planner import HanderParams, HanderPlanner
+from handoff_core.evaluation.methods import METHODS
+from handoff_core.hander_planner import HANDOFF_IK_REASON, HanderParams, HanderPlanner
 from handoff_core.heuristics import HeuristicWeights
 from handoff_core.objects import load_object
 from handoff_core.params import RANGES, ParameterError
 from handoff_core.results import RejectionCode
 from handoff_core.scene import load_scene
-from handoff_core.transforms import invert_pose
+from handoff_core.transforms import invert_pose, make_pose
 
 
 @pytest.fixture(scope="module")
@@ -72,6 +74,8 @@ def test_same_seed_same_plan(setup):
         (dict(n_iterations=20), "n_chains", "n_chains (32) must not exceed"),
         (dict(gws_mu=0.0), "gws_mu", "gws_mu must be in"),
         (dict(avoid_radius=float("nan")), "avoid_radius", "avoid_radius"),
+        (dict(handoff_ik=1), "handoff_ik", "handoff_ik must be True or False"),
+        (dict(handoff_retreat=-0.1), "handoff_retreat", "handoff_retreat must be in"),
     ],
 )
 def test_bad_parameters(setup, params, name, needle):
@@ -111,6 +115,66 @@ def test_rejected_candidates_carry_codes(setup):
     assert all(d["reason"] for d in doc["rejected"])
 
 
+def presents_independently(planner, X_OG: np.ndarray, retreat: float) -> bool:
+    """Own ArmModel.ik calls (not the planner's): the palm at X_BO_handoff X_OG, then
+    `retreat` [m] back along its axis, as the executive's presentable check asks."""
+    X_BG = planner.X_BO_handoff @ X_OG
+    ik = planner.arm.ik(X_BG, restarts=30, rng=np.random.default_rng(0))
+    if not ik.success:
+        return False
+    np.testing.assert_allclose(planner.arm.fk(ik.q)[:3, 3], X_BG[:3, 3], atol=2e-3)
+    X_BP = X_BG.copy()
+    X_BP[:3, 3] -= retreat * X_BG[:3, 2]
+    return planner.arm.ik(X_BP, ik.q, restarts=30, rng=np.random.default_rng(1)).success
+
+
+def test_handoff_ik_keeps_only_grasps_the_arm_can_present(setup):
+    # the default scene's handoff pose is one the arm reaches with some cube grasps only:
+    # at the pick alone (the thesis) 3 of these 4 cannot present the cube (measured)
+    scene, planner = setup
+    obj = load_object("cube")
+    X_BO = base_pose(scene, obj)
+    params = HanderParams(n_iterations=3000, k=4, seed=1)
+    off = planner.plan(obj, X_BO, replace(params, handoff_ik=False))
+    retreat = params.handoff_retreat
+    assert off.stats["handoff_ik"] == 0 and off.stats["handoff_ik_solves"] == 0
+    assert not all(presents_independently(planner, g.hander.X_OG, retreat) for g in off.grasps)
+    on = planner.plan(obj, X_BO, params)
+    assert on.stats["handoff_ik"] == 1 and on.stats["handoff_ik_solves"] > 0
+    assert len(on.grasps) == 4
+    for g in on.grasps:
+        assert g.hander.ik_feasible and g.hander.epsilon > 0
+        assert presents_independently(planner, g.hander.X_OG, retreat)
+    dropped = [r for r in on.rejected if r.rejection_reason == HANDOFF_IK_REASON]
+    assert all(r.rejection_code is RejectionCode.NO_IK for r in dropped)
+    assert on.stats["handoff_ik_rejected"] == len(dropped)
+    # off is the thesis' planner: the same plan as one that does not know the handoff pose
+    blind = HanderPlanner(planner.gripper, planner.arm, planner.table, planner.X_WB)
+    assert not blind.checks_handoff_ik(params)
+    same = blind.plan(obj, X_BO, params)
+    assert [g.hander.cost for g in same.grasps] == [g.hander.cost for g in off.grasps]
+
+
+def test_presents_from_the_hander_side_only(setup):
+    # palm 5 cm from the object's origin at the handoff pose, its axis z_G along +x_W (the
+    # hander's base behind it) or -x_W (reaching round from the receiver's side)
+    _, planner = setup
+    params = HanderParams()
+    towards = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+    X_OG = make_pose(towards, [-0.05, 0.0, 0.0])
+    q = planner.presents(X_OG, params, rng=np.random.default_rng(0))
+    assert q is not None
+    X_BG = planner.X_BO_handoff @ X_OG
+    np.testing.assert_allclose(planner.arm.fk(q)[:3, 3], X_BG[:3, 3], atol=2e-3)
+    away = towards @ np.diag([-1.0, 1.0, -1.0])  # rotated by pi about y_G: z_G along -x_W
+    assert planner.presents(make_pose(away, [0.05, 0.0, 0.0]), params) is None
+
+
+def test_baseline_checks_the_ik_at_the_pick_only():
+    assert METHODS["thesis"].hander_params().handoff_ik
+    assert not METHODS["baseline"].hander_params().handoff_ik
+
+
 def test_negative_weight_is_refused():
     with pytest.raises(PlanningError, match="k_o"):
         HeuristicWeights(k_o=-1.0)
@@ -126,9 +190,8 @@ def test_out_of_reach(setup):
 
 
 def test_cli_json(capsys):
-    status = cli_main(
-        ["plan", "--object", "cube", "--n-hander", "3000", "--k-hander", "3", "--json", "--quiet"]
-    )
+    argv = ["plan", "--object", "cube", "--n-hander", "3000", "--k-hander", "3", "--seed", "1"]
+    status = cli_main([*argv, "--json", "--quiet"])
     assert status == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["object"] == "cube"
@@ -140,6 +203,14 @@ def test_cli_json(capsys):
     assert g["contacts"] and set(g["contacts"][0]) >= {"point", "normal"}
     assert set(doc["gws"]) == {"mu", "cone_edges", "torque_scale"}
     assert "annealing" in doc["timing"]
+    assert doc["stats"]["handoff_ik"] == 1
+
+
+def test_cli_handoff_ik_off(capsys):
+    argv = ["plan", "--object", "cube", "--n-hander", "1000", "--k-hander", "1", "--quiet"]
+    assert cli_main([*argv, "--handoff-ik", "off", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["stats"]["handoff_ik"] == 0 and doc["stats"]["handoff_ik_solves"] == 0
 
 
 def test_cli_bad_input_exit_status(capsys):

@@ -100,16 +100,17 @@ def latest_ranked_grasps(ros_node, timeout: float = 10.0) -> RankedGrasps:
 
 
 def test_no_grasp_found_counts_rejection_codes(planner, ros_node):
-    # 64 iterations on the cube (seed 0), and the two restarts of 32 that look for the
-    # missing K (issue 14): every closed candidate is rejected, by code
+    # 64 iterations on the cube (seed 0), then a restart of 32 for the missing K (issue
+    # 14) that finds no state the arm can pick and present (issue 13), which ends the
+    # search: every closed candidate is rejected, by code
     node, client = planner
     response = call(ros_node, client, scene_request("cube", n=64, k=1, seed=0), timeout=60.0)
     assert not response.success and not response.result.grasps
     rejected = response.result.rejected
     codes = Counter(c.rejection_code for c in rejected)
-    assert codes == {RejectionCode.NO_FORCE_CLOSURE: 9, RejectionCode.NO_IK: 1}
+    assert codes == {RejectionCode.NO_FORCE_CLOSURE: 3, RejectionCode.NO_IK: 1}
     assert all(c.rejection_reason for c in rejected)
-    assert f"all {len(rejected)} candidates rejected (9 NO_FORCE_CLOSURE, 1 NO_IK)" in (
+    assert f"all {len(rejected)} candidates rejected (3 NO_FORCE_CLOSURE, 1 NO_IK)" in (
         response.message
     ), response.message
     published = latest_ranked_grasps(ros_node)

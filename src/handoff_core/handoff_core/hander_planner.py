@@ -5,13 +5,21 @@
    `cost_models.HanderCostModel`); states whose gripper penetrates the object or
    the support table are infeasible; every `ik_check_interval` iterations a
    chain's state is checked for IK-feasibility and infeasible states go to the
-   avoid list (§3.2.2).
+   avoid list (§3.2.2). The thesis checks the IK at the pick only (X_BO, the object
+   on the table); with `HanderParams.handoff_ik` and a handoff pose X_BO_handoff (the
+   scene's `handoff.X_WO` in the arm's base frame) a state must also have an IK
+   solution with the object presented there, the palm at X_BO_handoff X_OG, and one
+   with the palm `handoff_retreat` back along its axis (`presents`: the kinematic part
+   of the executive's `choice.GraspChecks.presentable`, which also checks collisions).
+   It is solved only for states whose pick IK succeeded, once per state (cached).
 2. The best K_h distinct pre-grasps have their fingers closed to contact (§3.2.3),
    are scored by GWS epsilon and volume, and are re-ranked by their sum, each
    normalized by the reference grasp of `quality.py` (q_h = (epsilon / epsilon_ref
    + volume / volume_ref) / 2), the scale Q_p (eq 3.10) also uses
    (`grasp_search.close_and_score`). A candidate that penetrates the object
-   (PENETRATES_OBJECT), has no IK solution (NO_IK) or no force closure
+   (PENETRATES_OBJECT), has no IK solution (NO_IK), at the pick or, with
+   `handoff_ik`, at the handoff pose for its closed palm pose X_OG (NO_IK, "at the
+   handoff pose"; counted in `stats["handoff_ik_rejected"]`), or no force closure
    (NO_FORCE_CLOSURE) is rejected with that code and the next pre-grasp by cost
    takes its place. When fewer than K_h pass, restarts of the annealing supply more
    distinct pre-grasps (`grasp_search.search_until_k`); a plan still short of K_h says
@@ -44,10 +52,20 @@ from handoff_core.params import HanderParams
 from handoff_core.progress import ProgressFn
 from handoff_core.results import GraspResult, HandoffPlan, RankedGrasp, RejectionCode
 from handoff_core.scene import Scene, Table
+from handoff_core.transforms import invert_pose
+
+HANDOFF_IK_STREAM = 1
+"""Random stream of the handoff IK (numpy seed (seed, 1)): the pick IK keeps its own."""
+HANDOFF_IK_REASON = "no IK solution at the handoff pose or for the retreat from it"
+"""The rejection text of a grasp the arm cannot present (code NO_IK)."""
 
 
 class HanderPlanner:
-    """Plans hander grasps for one arm + gripper; build once, call `plan` per request."""
+    """Plans hander grasps for one arm + gripper; build once, call `plan` per request.
+
+    `X_BO_handoff` (4, 4): the object's pose in the arm's base frame where it is
+    presented to the receiver (None: unknown, the IK is checked at the pick only).
+    """
 
     def __init__(
         self,
@@ -56,17 +74,49 @@ class HanderPlanner:
         table: Table | None,
         X_WB: np.ndarray,
         closing: ClosingParams | None = None,
+        X_BO_handoff: np.ndarray | None = None,
     ) -> None:
         self.gripper, self.arm, self.table, self.X_WB = gripper, arm, table, X_WB
         self.closer = FingerCloser(gripper, closing)
+        self.X_BO_handoff = X_BO_handoff
 
     @classmethod
     def from_scene(cls, scene: Scene, arm_name: str = "hander") -> HanderPlanner:
-        """The planner of a scene arm: its gripper, its URDF, the table, its base pose."""
+        """The planner of a scene arm: its gripper, its URDF, the table, its base pose and
+        the scene's handoff pose X_BO_handoff = X_WB^-1 X_WO_handoff."""
         placement = scene.arm(arm_name)
         gripper = load_gripper(placement.gripper)
         arm = load_arm(placement.urdf, tip_frame=gripper.palm_link)
-        return cls(gripper, arm, scene.table, placement.X_WB)
+        X_BO_handoff = invert_pose(placement.X_WB) @ scene.X_WO_handoff
+        return cls(gripper, arm, scene.table, placement.X_WB, X_BO_handoff=X_BO_handoff)
+
+    def checks_handoff_ik(self, params: HanderParams) -> bool:
+        """Whether `plan` requires the IK at the handoff pose: `params.handoff_ik`, an arm
+        and a known handoff pose."""
+        return params.handoff_ik and self.arm is not None and self.X_BO_handoff is not None
+
+    def presents(
+        self,
+        X_OG: np.ndarray,
+        params: HanderParams,
+        q_seed: np.ndarray | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> np.ndarray | None:
+        """Arm joints [rad] presenting the object with the palm at X_OG (4, 4, in O), or None.
+
+        The palm goal is X_BG = X_BO_handoff X_OG; the joints must also reach the palm
+        `params.handoff_retreat` [m] back along its axis, X_BG with p - d z_G (the
+        executive's straight retreat), that IK seeded with the first. Each solve starts
+        from `q_seed` and then `params.ik_restarts` random configurations.
+        """
+        X_BG = self.X_BO_handoff @ X_OG
+        at = self.arm.ik(X_BG, q_seed, restarts=params.ik_restarts, rng=rng)
+        if not at.success or params.handoff_retreat == 0.0:
+            return at.q if at.success else None
+        X_BP = X_BG.copy()
+        X_BP[:3, 3] -= params.handoff_retreat * X_BG[:3, 2]
+        back = self.arm.ik(X_BP, at.q, restarts=params.ik_restarts, rng=rng)
+        return at.q if back.success else None
 
     def table_in_object(self, X_BO: np.ndarray) -> tuple[np.ndarray, float] | None:
         """The table top plane (n_O, h) in the object frame."""
@@ -81,7 +131,11 @@ class HanderPlanner:
         params: HanderParams,
         progress: ProgressFn | None = None,
     ) -> HandoffPlan:
-        """Algorithm 1 steps 1-2 for `obj` at `X_BO` (object pose in the arm's base frame)."""
+        """Algorithm 1 steps 1-2 for `obj` at `X_BO` (object pose in the arm's base frame).
+
+        With `checks_handoff_ik(params)` every returned grasp also has an arm IK solution
+        at the handoff pose (module docstring).
+        """
         params.validate()
         timing: dict[str, float] = {}
         t_start = time.perf_counter()
@@ -107,6 +161,26 @@ class HanderPlanner:
                 ik_cache[key] = result.q if result.success else None
             return ik_cache[key]
 
+        handoff_ik = self.checks_handoff_ik(params)
+        handoff_cache: dict[bytes, np.ndarray | None] = {}
+        handoff_rng = np.random.default_rng((params.seed, HANDOFF_IK_STREAM))
+        n_handoff = {"solves": 0, "rejected": 0}
+
+        def handoff_solution(s: np.ndarray) -> np.ndarray | None:
+            """`presents` for a state whose pick IK succeeded (seeded there)."""
+            key = np.asarray(s, dtype=float).tobytes()
+            if key not in handoff_cache:
+                X_OG, _ = space.to_grasps(s[None, :])
+                n_handoff["solves"] += 1
+                handoff_cache[key] = self.presents(X_OG[0], params, ik_solution(s), handoff_rng)
+            return handoff_cache[key]
+
+        def feasible(s: np.ndarray) -> bool:
+            """The avoid-list check (§3.2.2): pick IK, then (if on) the handoff IK."""
+            if ik_solution(s) is None:
+                return False
+            return not handoff_ik or handoff_solution(s) is not None
+
         timing["annealing"] = timing["closing_and_gws"] = 0.0
 
         def search(run_params: HanderParams) -> AnnealResult:
@@ -116,7 +190,7 @@ class HanderPlanner:
                 run_params,
                 progress,
                 "annealing" if run_params.seed == params.seed else "annealing restart",
-                check_fn=None if self.arm is None else (lambda s: ik_solution(s) is not None),
+                check_fn=None if self.arm is None else feasible,
                 check_interval=params.ik_check_interval,
                 avoid_radius=params.avoid_radius,
             )
@@ -128,9 +202,11 @@ class HanderPlanner:
         def close(result: AnnealResult, k: int) -> ScoredGrasps:
             nonlocal n_closed
             offset = n_closed
+            retreats: dict[int, float] = {}
 
             def arm_joints(i: int, X_OG: np.ndarray, moved: float) -> np.ndarray | None:
                 """IK of candidate i: the annealer's solution, re-solved from it after a retreat."""
+                retreats[i] = moved
                 if moved == 0.0:
                     return ik_solution(result.states[i])
                 if not np.isfinite(moved):
@@ -143,6 +219,24 @@ class HanderPlanner:
                 )
                 return ik.q if ik.success else None
 
+            def presentable(i: int, grasp: GraspResult, _depth: float) -> Rejection | None:
+                """NO_IK when the arm cannot present the object with the closed palm pose
+                X_OG (`presents`): the annealer's state's, re-solved from it after a retreat."""
+                q = handoff_solution(result.states[i])
+                if retreats.get(i, 0.0) != 0.0:
+                    n_handoff["solves"] += 1
+                    q = self.presents(
+                        grasp.X_OG,
+                        params,
+                        grasp.q_arm if q is None else q,
+                        np.random.default_rng((params.seed + offset + i, HANDOFF_IK_STREAM)),
+                    )
+                if q is not None:
+                    return None
+                n_handoff["rejected"] += 1
+                return Rejection(RejectionCode.NO_IK, HANDOFF_IK_REASON)
+
+            checks = [self._penetration_check, ik_check] + ([presentable] if handoff_ik else [])
             t = time.perf_counter()
             scored = close_and_score(
                 self.closer,
@@ -154,7 +248,7 @@ class HanderPlanner:
                 table_O=table_O,
                 arm=None if self.arm is None else arm_joints,
                 arm_joint_names=[] if self.arm is None else list(self.arm.joint_names),
-                checks=[self._penetration_check, ik_check],
+                checks=checks,
             )
             n_closed += scored.n_closed
             timing["closing_and_gws"] += time.perf_counter() - t
@@ -167,9 +261,11 @@ class HanderPlanner:
             if not first:
                 first.append(result)
                 if result.states.shape[0] == 0:
+                    where = " and at the handoff pose" if handoff_ik else ""
                     raise PlanningError(
-                        f"no IK-feasible, collision-free grasp of {obj.name} found in "
-                        f"{params.n_iterations} iterations (object out of reach or blocked?)"
+                        f"no collision-free grasp of {obj.name} with an IK solution at the "
+                        f"pick{where} found in {params.n_iterations} iterations (object or "
+                        "handoff pose out of reach, or blocked?)"
                     )
             return result
 
@@ -196,6 +292,9 @@ class HanderPlanner:
                 "avoid_list": int(outcome.n_avoid),
                 "best_cost": float(first[0].costs[0]),
                 "annealing_runs": len(outcome.runs),
+                "handoff_ik": int(handoff_ik),
+                "handoff_ik_solves": n_handoff["solves"],
+                "handoff_ik_rejected": n_handoff["rejected"],
             },
             shortfall=outcome.shortfall,
         )

@@ -56,6 +56,7 @@ RANGES: dict[str, Range] = {
     "clearance": Range(0.0, 1.0),  # [m]
     "dense_spacing": Range(1e-4, 0.05),  # [m]
     "penetration_tolerance": Range(0.0, 0.05),  # [m]
+    "handoff_retreat": Range(0.0, 0.5),  # [m], the hander's retreat at the handoff pose
 }
 """Inclusive range of every numeric tunable (core names)."""
 
@@ -150,19 +151,32 @@ class HanderParams(SearchParams):
     - `rank_by`: the key of Algorithm 1 step 7, "Q_p" (eq 3.10, the thesis) or "q_h"
       (the hander's own GWS quality, as Ciocarlie et al.'s planner ranks: the baseline
       and the `no-receiver-ranking` ablation of the evaluation).
+    - `handoff_ik`: when the planner knows the handoff pose (`HanderPlanner.X_BO_handoff`,
+      the scene's `handoff.X_WO`), a state or grasp also needs an arm IK solution with the
+      object presented there (palm at X_BO_handoff X_OG), and one with the palm
+      `handoff_retreat` [m] back along its axis (the executive's straight retreat after
+      the release, `ExecutionParams.retreat_distance`; 0: not checked), in the avoid-list
+      check and in the final filter; False: the IK at the pick alone, as in the thesis
+      (§3.2.2).
     """
 
     ik_check_interval: int = 500
     avoid_radius: float = 0.1
     ik_restarts: int = 2
     rank_by: str = "Q_p"
+    handoff_ik: bool = True
+    handoff_retreat: float = 0.08
 
     def validate(self) -> None:
-        """`SearchParams.validate`, and `rank_by` one of `RANK_KEYS`."""
+        """`SearchParams.validate`, `rank_by` one of `RANK_KEYS`, `handoff_ik` a boolean."""
         super().validate()
         if self.rank_by not in RANK_KEYS:
             raise ParameterError(
                 "rank_by", f"rank_by must be one of {', '.join(RANK_KEYS)}, got {self.rank_by!r}"
+            )
+        if not isinstance(self.handoff_ik, bool):
+            raise ParameterError(
+                "handoff_ik", f"handoff_ik must be True or False, got {self.handoff_ik!r}"
             )
 
 

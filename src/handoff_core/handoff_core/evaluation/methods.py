@@ -1,11 +1,14 @@
 """The methods an evaluation compares, all with the same budget and the same executive.
 
-- `thesis`: Algorithm 1 as built (eqs 3.1-3.10).
+- `thesis`: Algorithm 1 as built (eqs 3.1-3.10), the hander's IK checked at the pick and
+  at the handoff pose (`HanderParams.handoff_ik`).
 - `baseline`: Ciocarlie et al. [11] as the thesis used it (§5.3.4): the hander's grasps
   by annealing on the eigengrasp contact energy only (c_d and c_a of eq 3.1,
   k_c = k_o = 0), ranked by their own GWS quality q_h; the receiver's planned the same
   way on the object alone (no hander obstacle, no c_dg / c_ag, no hull penalty), so
-  they are tried in their GWS order at execution.
+  they are tried in their GWS order at execution. Its hander IK is checked at the pick
+  only (`handoff_ik` off), as in the thesis' use of it; the executive still refuses a
+  grasp it cannot present.
 - Ablations of the thesis: `no-receiver-ranking` (hander ranked by q_h, not Q_p),
   `no-hull-penalty` (no H_q / H of §3.3.2), `no-pair-heuristics` (k_dg = k_ag = 0,
   eq 3.6).
@@ -48,12 +51,16 @@ _CONTACT_ONLY = HeuristicWeights(k_c=0.0, k_o=0.0)
 METHODS: dict[str, Method] = {
     m.name: m
     for m in (
-        Method("thesis", "Algorithm 1 as built: hander ranked by Q_p (eq 3.10)"),
+        Method(
+            "thesis",
+            "Algorithm 1 as built: hander ranked by Q_p (eq 3.10), hander IK at the pick "
+            "and at the handoff pose",
+        ),
         Method(
             "baseline",
             "Ciocarlie et al. [11]: contact energy only (k_c = k_o = 0), ranked by q_h; "
             "receivers planned on the object alone, in GWS order",
-            hander={"weights": _CONTACT_ONLY, "rank_by": "q_h"},
+            hander={"weights": _CONTACT_ONLY, "rank_by": "q_h", "handoff_ik": False},
             receiver={
                 "weights": replace(_CONTACT_ONLY, k_dg=0.0, k_ag=0.0),
                 "hull_penalized": False,
