@@ -12,12 +12,18 @@ Distances between states (avoid radius, distinctness of the kept states) are
 Euclidean in normalized coordinates; a periodic variable (period 2, e.g. an
 angle mapped from [-1, 1]) is measured by its chord on a circle of
 circumference 2, which equals the wrapped difference for small differences.
+
+Every run keeps its best cost against the evaluations (`AnnealResult.history_best`,
+thesis Fig 5.1); `recording()` hands the finished runs to a caller that cannot reach
+them otherwise (a planner returns its grasps, not its annealing runs).
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,6 +33,11 @@ from handoff_core.progress import ProgressFn
 
 PROGRESS_PERIOD = 0.2
 """Longest wall time [s] between two progress calls of `anneal` (a deadline's granularity)."""
+
+_RECORDED: ContextVar[list[tuple[str, AnnealResult]] | None] = ContextVar(
+    "anneal_recorded", default=None
+)
+"""The list `recording()` collects finished runs into (None: nobody records)."""
 
 CostFn = Callable[[np.ndarray], np.ndarray]
 FeasibleFn = Callable[[np.ndarray], np.ndarray]
@@ -185,6 +196,24 @@ class AnnealResult:
     avoid_list: np.ndarray
     n_checks: int
     n_jumps: int
+
+
+@contextmanager
+def recording() -> Iterator[list[tuple[str, AnnealResult]]]:
+    """Collect (stage, result) of every `anneal` run that finishes in this context.
+
+    For the best-cost trace of a planner's annealing (thesis Fig 5.1:
+    `history_evaluations`, `history_best`) without changing what the planner returns.
+    The list is yielded and filled in run order; outside such a context `anneal` only
+    reads an unset context variable. Nested contexts record into the innermost;
+    runs in other processes (receiver workers) are not seen.
+    """
+    runs: list[tuple[str, AnnealResult]] = []
+    token = _RECORDED.set(runs)
+    try:
+        yield runs
+    finally:
+        _RECORDED.reset(token)
 
 
 class _PointSet:
@@ -553,7 +582,7 @@ def anneal(
             else:
                 avoid.add(out_states[i].copy())
         out_states, out_costs = out_states[ok], out_costs[ok]
-    return AnnealResult(
+    result = AnnealResult(
         states=out_states[:keep],
         costs=out_costs[:keep],
         history_evaluations=hist_eval,
@@ -563,3 +592,7 @@ def anneal(
         n_checks=n_checks,
         n_jumps=n_jumps,
     )
+    recorded = _RECORDED.get()
+    if recorded is not None:
+        recorded.append((stage, result))
+    return result

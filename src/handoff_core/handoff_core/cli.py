@@ -1,6 +1,7 @@
 """The `handoff` command: everything the nodes do, without ROS.
 
-    handoff plan --object cube [--n-hander 70000] [--k-hander 6] [--seed 0] [--json]
+    handoff plan --object cube [--n-hander 70000] [--k-hander 6] [--seed 0]
+                 [--handoff-ik {on,off}] [--json]
     handoff demo
 
 Exit status: 0 on success, 1 when planning found no grasp, 2 on bad input
@@ -41,6 +42,10 @@ SUBCOMMANDS = {
     "evaluate": (
         "handoff_core.evaluation.cli",
         "execute every rank, seed, object and method; the Chapter 5 report",
+    ),
+    "evaluate-planning": (
+        "handoff_core.evaluation.planning_cli",
+        "Figs 5.1-5.3: annealing cost against iterations, plan time against n and K",
     ),
     "report": (
         "handoff_core.evaluation.report_cli",
@@ -90,6 +95,13 @@ def _add_plan_arguments(parser: argparse.ArgumentParser) -> None:
         help="evaluate receiving grasps for each hander grasp (all of Algorithm 1)",
     )
     parser.add_argument(
+        "--handoff-ik",
+        choices=("on", "off"),
+        default="on" if hander.handoff_ik else "off",
+        help="require the hander arm's IK at the scene's handoff pose too, in the search and "
+        "the final filter (off: at the pick only, as in the thesis)",
+    )
+    parser.add_argument(
         "--target-angle",
         type=float,
         default=None,
@@ -122,7 +134,9 @@ def hander_params(args: argparse.Namespace) -> HanderParams:
     from handoff_core.params import HanderParams
 
     weights = HeuristicWeights(**_options(args, {w: w for w in WEIGHT_OPTIONS}))
-    return HanderParams(**_options(args, HANDER_OPTIONS), weights=weights)
+    return HanderParams(
+        **_options(args, HANDER_OPTIONS), weights=weights, handoff_ik=args.handoff_ik == "on"
+    )
 
 
 def plan_object(args: argparse.Namespace) -> GraspObject:
@@ -184,6 +198,11 @@ def _table(plan: HandoffPlan, what: str, header: str, row: Callable[[RankedGrasp
     ]
     if plan.rejected:
         lines.append(f"rejected: {len(plan.rejected)} ({rejection_summary(plan.rejected)})")
+    if plan.stats.get("handoff_ik_rejected"):
+        lines.append(
+            f"of which {plan.stats['handoff_ik_rejected']:.0f} NO_IK at the handoff pose "
+            "(--handoff-ik on)"
+        )
     if plan.shortfall:
         lines.append(plan.shortfall)
     return "\n".join(lines)
