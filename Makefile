@@ -37,8 +37,8 @@ test: setup
 # The full soak and hostile-input counts (make test runs the quick ones); prints the figures.
 soak: setup
 	$(ENV) ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST HANDOFF_SOAK_REQUESTS=1000 \
-	  HANDOFF_HOSTILE_EXAMPLES=100 python -m pytest tests/soak tests/nodes/test_hostile_input.py \
-	  tests/nodes/test_hostile_load.py -q -p no:cacheprovider
+	  HANDOFF_SOAK_EXECUTIONS=200 HANDOFF_HOSTILE_EXAMPLES=100 python -m pytest tests/soak \
+	  tests/nodes/test_hostile_input.py tests/nodes/test_hostile_load.py -q -p no:cacheprovider
 
 demo: setup
 	$(ENV) ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST python -m handoff_bringup.handoff_demo
@@ -47,14 +47,19 @@ bench: setup
 	$(ENV) python -m benchmarks
 
 # The full protocol of thesis Chapter 5 (6 objects x ranks 1-6 x seeds 1-3, thesis and
-# baseline: 216 executed handoffs); results in $(EVAL_OUT)/ (a stopped run resumes),
-# report rewritten to docs/evaluation.md and docs/figures/, its trials copied to
-# docs/evaluation/ (`handoff report --results docs/evaluation --docs docs` redoes it).
+# baseline: 216 executed handoffs), then Figs 5.1-5.3 (annealing traces of 6 objects x
+# 3 seeds, Algorithm 1 timed against n and K, alone in one process); results in
+# $(EVAL_OUT)/ (a stopped run resumes), report rewritten to docs/evaluation.md and
+# docs/figures/, its data copied to docs/evaluation/ (`handoff report --results
+# $(EVAL_OUT) --docs docs` redoes it; from docs/evaluation it lacks the pair renders,
+# whose plan files stay in $(EVAL_OUT)/plans).
 EVAL_OUT ?= evaluation
 evaluate: setup
 	$(ENV) python -m handoff_core.cli evaluate --seeds 1,2,3 --ranks 1-6 \
-	  --methods thesis,baseline --workers 2 --out $(EVAL_OUT) --docs docs --verbose
-	mkdir -p docs/evaluation && cp $(EVAL_OUT)/results.jsonl $(EVAL_OUT)/runs.jsonl docs/evaluation/
+	  --methods thesis,baseline --workers 2 --out $(EVAL_OUT) --no-report --verbose
+	$(ENV) python -m handoff_core.cli evaluate-planning --out $(EVAL_OUT) --docs docs --verbose
+	mkdir -p docs/evaluation && cp $(EVAL_OUT)/results.jsonl $(EVAL_OUT)/runs.jsonl \
+	  $(EVAL_OUT)/planning.jsonl docs/evaluation/
 
 lint: $(STAMPS)/venv
 	$(VENV)/bin/ruff check . && $(VENV)/bin/ruff format --check .

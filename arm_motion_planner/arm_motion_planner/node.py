@@ -63,6 +63,7 @@ from handoff_core.motion import (
     MotionResult,
     WorldState,
 )
+from handoff_core.motion.joint_planner import PLANNERS
 from handoff_core.objects import GraspObject, load_object
 from handoff_core.results import RejectionCode
 from handoff_core.scene import load_scene
@@ -81,8 +82,15 @@ from handoff_ros.parameters import (
 from handoff_ros.runtime import introspect, refuse, spin_node
 
 PARAMETERS = [
-    ParameterSpec("scene", "scenes/handoff.yaml", "Scene file (relative to the config dir)."),
-    ParameterSpec("planner", "RRTConnect", "OMPL geometric planner (RRTConnect, RRT, PRM, ...)."),
+    ParameterSpec(
+        "scene", "scenes/handoff.yaml", "Scene file (relative to the config dir).", read_only=True
+    ),
+    ParameterSpec(
+        "planner",
+        "RRTConnect",
+        "OMPL geometric planner (RRTConnect, RRT, PRM, ...).",
+        choices=tuple(sorted(PLANNERS)),
+    ),
     ParameterSpec("planning_timeout", 1.0, "OMPL search time limit per plan [s].", 0.01, 60.0),
     ParameterSpec(
         "collision_resolution", 0.02, "Joint step of OMPL's motion checks [rad].", 1e-4, 1.0
@@ -131,7 +139,9 @@ PARAMETERS = [
     ParameterSpec(
         "use_scene_object",
         True,
-        "Avoid the scene's object at rest on the table until ranked grasps name one.",
+        "Avoid the scene's object at rest on the table until ranked grasps name one (read "
+        "at start).",
+        read_only=True,
     ),
     ParameterSpec(
         "follow_ranked_grasps",

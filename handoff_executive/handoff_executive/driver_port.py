@@ -22,8 +22,10 @@ a worker thread while the node spins on a MultiThreadedExecutor (never from a ca
 a single-threaded executor: the answers would never arrive). Every call is `call_async`
 plus a wait on a threading.Event with a timeout (`handoff_ros.calls.call_service`), and
 ends with a HandoffError naming the service when the service is not up, does not answer
-in time, or refuses the request; setting `stop` abandons a wait within 50 ms
-(CallCancelledError).
+in time, or refuses the request, and also the driver ("the simulator driver
+(jaco_sim_driver): ...") when it is unreachable: not up, gone from the graph before
+answering (killed: `handoff_ros.calls.LOST_AFTER` after DDS notices), or silent;
+setting `stop` abandons a wait within 50 ms (CallCancelledError).
 Timeouts [s]: `timeout`, plus `slowdown` wall seconds per simulated second the command
 takes (a trajectory's duration, a wait), so a loaded simulator that runs slower than real
 time is waited for.
@@ -47,7 +49,7 @@ from handoff_core.sim.tasks import FingerOutcome, MoveOutcome
 from handoff_msgs.msg import ObjectDescription
 from handoff_msgs.srv import ExecuteTrajectory, GripperCommand, ResetScene, SimMonitor
 from handoff_ros import graph, sim_conversions
-from handoff_ros.calls import call_service
+from handoff_ros.calls import CallCancelledError, call_service
 from handoff_ros.conversions import trajectory_to_msg
 
 DEFAULT_TIMEOUT = 60.0
@@ -108,10 +110,16 @@ class DriverWorldPort:
 
     def _call(self, client, request, seconds: float = 0.0):
         """The response of one service call (`handoff_ros.calls.call_service`): HandoffError
-        naming the service when it is not up or does not answer within timeout + slowdown
-        * seconds; CallCancelledError when `stop` is set meanwhile."""
+        naming the driver and the service when it is not up, its server leaves the graph
+        before answering (the driver died), or it does not answer within timeout +
+        slowdown * seconds; CallCancelledError when `stop` is set meanwhile."""
         timeout = self.timeout + self.slowdown * max(0.0, seconds)
-        response = call_service(client, request, timeout, self._name(client), self.stop)
+        try:
+            response = call_service(client, request, timeout, self._name(client), self.stop)
+        except CallCancelledError:
+            raise
+        except HandoffError as exc:
+            raise HandoffError(f"the simulator driver ({graph.SIM}): {exc}") from None
         if response is None:
             raise HandoffError(f"{self._name(client)}: the call was cancelled")
         return response

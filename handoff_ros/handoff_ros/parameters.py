@@ -9,8 +9,9 @@ refused field in the node's terms.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+import math
+from collections.abc import Collection, Mapping, Sequence
+from dataclasses import dataclass, replace
 from typing import Any
 
 from rcl_interfaces.msg import (
@@ -36,7 +37,11 @@ from handoff_core.params import RANGES, ParameterError, SearchParams
 
 @dataclass(frozen=True)
 class ParameterSpec:
-    """A declared parameter: default value, description, optional inclusive range."""
+    """A declared parameter: default value, description, optional inclusive range, optional
+    `choices` (the values a string parameter may take), `read_only` for one that only
+    counts at start (a set at run time is then refused, not silently ignored), and
+    `nan_allowed` for a float whose NaN means "not set" (e.g. "from the scene") and whose
+    other values must lie in the range."""
 
     name: str
     default: Any
@@ -44,13 +49,51 @@ class ParameterSpec:
     low: float | None = None
     high: float | None = None
     read_only: bool = False
+    choices: tuple[str, ...] = ()
+    nan_allowed: bool = False
+
+
+def start_only(specs: Sequence[ParameterSpec], live: Collection[str] = ()) -> list[ParameterSpec]:
+    """`specs` made read-only, except those named in `live`: the parameters of a node that
+    reads them once, at start (a set at run time is refused with rclpy's reason)."""
+    return [spec if spec.name in live else replace(spec, read_only=True) for spec in specs]
+
+
+def refused_value(spec: ParameterSpec, value: Any) -> str:
+    """Why `value` is refused for a parameter with choices or a NaN-allowed range ("": it
+    is not)."""
+    if spec.choices and value not in spec.choices:
+        return f"{spec.name} must be one of {list(spec.choices)}, got {value!r}"
+    in_range = isinstance(value, float) and (math.isnan(value) or spec.low <= value <= spec.high)
+    if spec.nan_allowed and not in_range:
+        return f"{spec.name} must be NaN or in [{spec.low:g}, {spec.high:g}], got {value!r}"
+    return ""
+
+
+def check_values(params: list, specs: Mapping[str, ParameterSpec]) -> SetParametersResult:
+    """A set-parameters callback refusing the values `refused_value` refuses."""
+    for param in params:
+        spec = specs.get(param.name)
+        reason = refused_value(spec, param.value) if spec is not None else ""
+        if reason:
+            return SetParametersResult(successful=False, reason=reason)
+    return SetParametersResult(successful=True)
 
 
 def declare(node: Node, specs: list[ParameterSpec]) -> None:
-    """Declare every parameter with its description and range, and refuse out-of-range sets."""
+    """Declare every parameter with its description and range, and refuse out-of-range sets
+    (ranges by the descriptors; choices and NaN-allowed ranges by a set-parameters callback,
+    which checks the start values too; read-only ones by rclpy)."""
+    checked = {spec.name: spec for spec in specs if spec.choices or spec.nan_allowed}
+    if checked:
+        node.add_on_set_parameters_callback(lambda ps: check_values(ps, checked))
     for spec in specs:
         descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
-        if spec.low is not None and spec.high is not None:
+        if spec.choices:
+            descriptor.additional_constraints = f"one of {list(spec.choices)}"
+        if spec.nan_allowed:
+            descriptor.additional_constraints = f"NaN or in [{spec.low:g}, {spec.high:g}]"
+        elif spec.low is not None and spec.high is not None:
             if isinstance(spec.default, bool):
                 pass
             elif isinstance(spec.default, int):

@@ -14,6 +14,8 @@ parameters.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from handoff_core.arm import ArmModel
@@ -22,7 +24,7 @@ from handoff_core.execution.receiver_port import ReceiverReply, ReceiverRequest
 from handoff_core.receiver_planner import ReceiverIK
 from handoff_core.results import GraspResult
 from handoff_core.scene import WORLD_FRAME, Scene
-from handoff_msgs.msg import ObjectDescription
+from handoff_msgs.msg import GraspCandidate, ObjectDescription
 from handoff_msgs.srv import EvaluateReceiverGrasps
 from handoff_ros.conversions import (
     grasp_from_msg,
@@ -74,18 +76,41 @@ def reply_from_response(response: EvaluateReceiverGrasps.Response) -> ReceiverRe
     )
 
 
+def warm_start_grasps(
+    msgs: Sequence[GraspCandidate], n_amplitudes: int | None = None
+) -> list[GraspResult]:
+    """The warm-start receiver grasps of a request; HandoffError naming the grasp unless
+    each has a valid pose and fingers (`grasp_from_msg`) and `n_amplitudes` finite
+    eigengrasp amplitudes (the receiver gripper's eigengrasps; None: as many as the first)."""
+    warm = [grasp_from_msg(m, f"warm_start[{i}]") for i, m in enumerate(msgs)]
+    for i, grasp in enumerate(warm):
+        a = np.asarray(grasp.amplitudes, dtype=float).reshape(-1)
+        if n_amplitudes is None:
+            n_amplitudes = a.size
+        if a.size != n_amplitudes:
+            raise HandoffError(
+                f"warm_start[{i}].eigengrasp_amplitudes has {a.size} values; the receiver "
+                f"gripper has {n_amplitudes} eigengrasps"
+            )
+        if not np.all(np.isfinite(a)):
+            raise HandoffError(f"warm_start[{i}].eigengrasp_amplitudes has NaN or infinite values")
+    return warm
+
+
 def replan_inputs(
     request: EvaluateReceiverGrasps.Request,
     scene: Scene,
     arm_name: str,
     arm: ArmModel | None,
+    n_amplitudes: int | None = None,
 ) -> tuple[list[GraspResult], ReceiverIK | None]:
     """(warm-start grasps, receiver IK) of a request, for the planner's `evaluate`.
 
-    `arm`: the receiver arm (tip at its palm), needed only with `receiver_ik`. Raises
+    `arm`: the receiver arm (tip at its palm), needed only with `receiver_ik`;
+    `n_amplitudes`: the receiver gripper's eigengrasp count (`warm_start_grasps`). Raises
     HandoffError naming the field for a malformed warm-start grasp or object pose.
     """
-    warm = [grasp_from_msg(m, f"warm_start[{i}]") for i, m in enumerate(request.warm_start)]
+    warm = warm_start_grasps(request.warm_start, n_amplitudes)
     if not request.receiver_ik:
         return warm, None
     if arm is None:

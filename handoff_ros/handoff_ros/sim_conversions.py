@@ -18,16 +18,18 @@ from collections.abc import Sequence
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
+from trajectory_msgs.msg import JointTrajectory
 
-from handoff_core.errors import HandoffError
+from handoff_core.errors import HandoffError, TrajectoryError
 from handoff_core.execution.monitor import PhaseStats
+from handoff_core.motion.trajectory import Trajectory
 from handoff_core.scene import WORLD_FRAME
 from handoff_core.sim.driver import ArmState, ContactChange, WorldSnapshot
 from handoff_core.sim.tasks import FingerOutcome, MoveOutcome
 from handoff_msgs.msg import ArmSnapshot, ContactEvent
 from handoff_msgs.msg import PhaseStats as PhaseStatsMsg
 from handoff_msgs.srv import ExecuteTrajectory, GripperCommand, SimMonitor
-from handoff_ros.conversions import matrix_to_pose, pose_to_matrix
+from handoff_ros.conversions import matrix_to_pose, pose_to_matrix, trajectory_from_msg
 
 LIMIT_TOLERANCE = 0.02
 """Slack [rad] on the finger joint limits of a SHAPE / RELEASE target: a squeezed object
@@ -38,9 +40,25 @@ DEFAULT_FREE_TIME = 0.05
 """RELEASE contact-free time [s] when the request gives none (<= 0)."""
 MAX_FREE_TIME = 10.0
 """Longest RELEASE contact-free time [s] a request may ask for."""
+MAX_TRAJECTORY_DURATION = 600.0
+"""Longest trajectory [s] the driver executes (as the monitor's longest wait): a longer
+one is refused, so a request cannot hold an arm and a service for hours."""
 
 
 # --------------------------------------------------------------------------- trajectories
+
+
+def driver_trajectory(msg: JointTrajectory) -> Trajectory:
+    """The core Trajectory of a JointTrajectory the driver is asked to execute (on
+    /<arm>/execute_trajectory or /<arm>/joint_trajectory); TrajectoryError for a malformed
+    one (`conversions.trajectory_from_msg`) or one longer than MAX_TRAJECTORY_DURATION."""
+    trajectory = trajectory_from_msg(msg)
+    if trajectory.duration > MAX_TRAJECTORY_DURATION:
+        raise TrajectoryError(
+            f"trajectory lasts {trajectory.duration:.6g} s; the driver executes at most "
+            f"{MAX_TRAJECTORY_DURATION:g} s"
+        )
+    return trajectory
 
 
 def move_outcome_to_response(
@@ -232,6 +250,25 @@ def snapshot_to_response(
     response.object_mass = float(snapshot.object_mass)
     response.arms = [arm_state_to_msg(name, arm) for name, arm in snapshot.arms.items()]
     response.stats = phase_stats_to_msg(snapshot.stats, snapshot.phase, snapshot.airborne)
+    return response
+
+
+def resources_to_response(
+    response: SimMonitor.Response,
+    bodies: int,
+    constraints: int,
+    threads: int,
+    pool_threads: int,
+    resident_memory: float,
+) -> SimMonitor.Response:
+    """Fill a SimMonitor response's resource counts of the driver process: PyBullet bodies
+    and constraints, Python threads (and of them the executor's workers), resident memory
+    [MB]."""
+    response.bodies = int(bodies)
+    response.constraints = int(constraints)
+    response.threads = int(threads)
+    response.pool_threads = int(pool_threads)
+    response.resident_memory = float(resident_memory)
     return response
 
 

@@ -6,9 +6,11 @@ graph; under a namespace (``--ros-args -r __ns:=/<ns>``) they are /<ns>/<arm>/..
 
 - subscribes /<arm>/joint_trajectory (trajectory_msgs/JointTrajectory): executed with
   the arm's position motors, replacing the arm's running trajectory; refused (nothing
-  executed) with the reason when it names unknown joints, its times do not increase, or
-  it leaves the position/speed limits. An EMPTY trajectory (no points) cancels the arm's
-  running trajectory and finger command, which stop where they are (the ROS convention);
+  executed) with the reason when it names unknown joints, its times do not increase, it
+  leaves the position/speed limits, or it lasts more than 600 s
+  (`sim_conversions.MAX_TRAJECTORY_DURATION`). An EMPTY trajectory (no points) cancels
+  the arm's running trajectory and finger command, which stop where they are (the ROS
+  convention);
 - serves /<arm>/execute_trajectory (handoff_msgs/srv/ExecuteTrajectory): runs a
   trajectory and answers when it is over: completed, stopped (by its guard: with
   guard_support the arm stops as soon as the object touches the table or the floor; or
@@ -26,7 +28,8 @@ and serves /reset_scene (handoff_msgs/srv/ResetScene) and, with two arms,
 /handoff/sim_monitor (handoff_msgs/srv/SimMonitor: begin a phase of the step monitor,
 set the holding arm and whether the object is airborne, wait some simulated time, and
 answer the world's state: sim time, object pose, each arm's joints, fingers, palm pose,
-object contacts and finger force, and the phase's statistics); publishes
+object contacts and finger force, and the phase's statistics, with the process'
+PyBullet bodies and constraints, Python threads and resident memory: leak checks); publishes
 /handoff/object_pose (geometry_msgs/PoseStamped of the object in the world frame, at
 `object_pose_rate` Hz) and /handoff/contact_events (handoff_msgs/ContactEvent) when a
 contact between the two robots begins or ends. Every bad request is answered with
@@ -39,6 +42,7 @@ between as in `handoff execute`); the message conversions are handoff_ros.sim_co
 from __future__ import annotations
 
 import math
+import threading
 
 from geometry_msgs.msg import PoseStamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -58,7 +62,7 @@ from handoff_core.sim.driver import (
 )
 from handoff_core.sim.gripper import GripperParams
 from handoff_core.sim.tasks import FingerTask, ReleaseTask, SimTask
-from handoff_core.sim.world import SimParams
+from handoff_core.sim.world import SimParams, SimWorld
 from handoff_msgs.msg import ContactEvent, ExecutionResult
 from handoff_msgs.srv import ExecuteTrajectory, GripperCommand, ResetScene, SimMonitor
 from handoff_ros import conversions, graph, sim_conversions
@@ -67,6 +71,7 @@ from handoff_ros.parameters import (
     declare,
     mesh_policy_from,
     mesh_policy_specs,
+    start_only,
     values,
 )
 from handoff_ros.runtime import introspect, refuse, spin_node
@@ -105,6 +110,8 @@ PARAMETERS = [
     ),
     *mesh_policy_specs(),
 ]
+PARAMETERS = start_only(PARAMETERS, live=[spec.name for spec in mesh_policy_specs()])
+"""Read at start, except the mesh policy (read at every reset)."""
 MAX_EFFORT = 200.0
 """Largest per-finger force limit a gripper command may ask for [N] (as finger_force)."""
 SLOWDOWN = 3.0
@@ -112,6 +119,10 @@ SLOWDOWN = 3.0
 real time), on top of `task_timeout`."""
 EXECUTOR_THREADS = 10
 """Two blocking services per arm, the monitor, the reset, subscriptions and timers."""
+POOL_THREAD_PREFIX = "ThreadPoolExecutor-"
+"""Name prefix of the executor's worker threads (rclpy's MultiThreadedExecutor runs
+callbacks on a concurrent.futures.ThreadPoolExecutor, which starts them on demand up to
+EXECUTOR_THREADS)."""
 GRIPPER_COMMANDS = {
     GripperCommand.Request.OPEN: "gripper_open",
     GripperCommand.Request.CLOSE: "gripper_close",
@@ -264,7 +275,7 @@ class JacoSimDriverNode(Node):
                 self.get_logger().error(f"[{arm}] cancel failed: {type(exc).__name__}: {exc}")
             return
         try:
-            trajectory = conversions.trajectory_from_msg(msg)
+            trajectory = sim_conversions.driver_trajectory(msg)
         except HandoffError as exc:  # malformed message: report it like a refusal
             self._on_event(DriverEvent(arm, "trajectory", False, f"refused: {exc}"))
             return
@@ -325,7 +336,7 @@ class JacoSimDriverNode(Node):
         self, arm: str, request: ExecuteTrajectory.Request, response: ExecuteTrajectory.Response
     ) -> ExecuteTrajectory.Response:
         try:
-            trajectory = conversions.trajectory_from_msg(request.trajectory)
+            trajectory = sim_conversions.driver_trajectory(request.trajectory)
         except HandoffError as exc:  # malformed: nothing moved
             response.refused = True
             response.stopped_at = math.nan
@@ -347,7 +358,13 @@ class JacoSimDriverNode(Node):
             args = sim_conversions.monitor_request(request)
             timeout = self._task_timeout + SLOWDOWN * max(0.0, args["wait"])
             snapshot = self._driver.monitor_command(**args, timeout=timeout)
-            return sim_conversions.snapshot_to_response(snapshot, response)
+            sim_conversions.snapshot_to_response(snapshot, response)
+            bodies, constraints = self._driver.read(_physics_counts)
+            threads = threading.enumerate()
+            pool = sum(t.name.startswith(POOL_THREAD_PREFIX) for t in threads)
+            return sim_conversions.resources_to_response(
+                response, bodies, constraints, len(threads), pool, resident_memory()
+            )
         except Exception as exc:
             return refuse(response, exc, self.get_logger(), "sim_monitor")
 
@@ -370,6 +387,23 @@ class JacoSimDriverNode(Node):
         else:
             self.get_logger().warning(f"reset_scene refused: {response.message}")
         return response
+
+
+def _physics_counts(world: SimWorld) -> tuple[int, int]:
+    """(bodies, constraints) in the world's PyBullet client (on the simulation thread)."""
+    return world.client.getNumBodies(), world.client.getNumConstraints()
+
+
+def resident_memory() -> float:
+    """This process' resident set size [MB] (VmRSS of /proc/self/status; NaN without it)."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return math.nan
 
 
 def main(args: list[str] | None = None) -> None:

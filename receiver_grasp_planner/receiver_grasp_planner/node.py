@@ -12,8 +12,9 @@ evaluation starts; past it the annealing stops and the answer is success=false w
 `deadline_exceeded` and what was found so far. Requests are evaluated one at a time,
 in arrival order (the service's queue holds `graph.SERVICE_QOS` depth).
 
-The re-plan on the held object (thesis §6.3): a request with `warm_start` grasps seeds
-the annealing with them (`ReceiverPlanner.evaluate`), and with `receiver_ik` only
+The re-plan on the held object (thesis §6.3): a request with `warm_start` grasps (valid
+poses and fingers, the gripper's number of finite amplitudes) seeds the annealing with
+them (`ReceiverPlanner.evaluate`), and with `receiver_ik` only
 receivers the scene arm reaches with the object at `object.pose` are kept (IK inside the
 search with an avoid list; `handoff_ros.receiver_conversions`).
 """
@@ -33,7 +34,7 @@ from handoff_core.deadline import MAX_DEADLINE, Deadline, choose_deadline
 from handoff_core.errors import DeadlineExceededError, GripperError, HandoffError
 from handoff_core.gripper import GripperModel, load_gripper
 from handoff_core.objects import check_reach
-from handoff_core.params import ParameterError
+from handoff_core.params import RANGES, ParameterError
 from handoff_core.paths import config_path
 from handoff_core.receiver_planner import ReceiverParams, ReceiverPlanner
 from handoff_core.scene import load_scene
@@ -58,6 +59,8 @@ PARAMETERS = [
         "target_angle",
         float("nan"),
         "G of eq 3.8 [rad] between the approach axes; NaN: from the scene's arm placement.",
+        *RANGES["target_angle"],
+        nan_allowed=True,
     ),
     *parameters.weight_specs(WEIGHTS),
     *parameters.mesh_policy_specs(),
@@ -160,6 +163,7 @@ class ReceiverGraspPlannerNode(Node):
                 self._scene,
                 self._arm_name,
                 self._arm() if request.receiver_ik else None,
+                self._planner.gripper.eigengrasps.shape[0],
             )
             check_reach(
                 obj,

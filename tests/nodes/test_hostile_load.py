@@ -36,7 +36,7 @@ def test_deadline_stops_the_hander_annealing_and_names_what_was_found(graph, ros
     request = scene_request(n=10_000_000, k=4)  # minutes of annealing
     request.deadline = 2.0
     response = call(ros_node, client, request, timeout=30.0)
-    assert not response.success
+    assert not response.success and "internal error" not in response.message
     assert "deadline of 2 s passed" in response.message
     assert "during annealing" in response.message and "best cost" in response.message
     assert hander.alive()
@@ -52,7 +52,7 @@ def test_deadline_during_the_receivers_returns_the_hander_grasps(graph, ros_node
     request.k_receiver = 2
     request.deadline = 6.0
     response = call(ros_node, client, request, timeout=60.0)
-    assert not response.success
+    assert not response.success and "internal error" not in response.message
     assert "during receivers" in response.message, response.message
     assert "hander grasps found" in response.message and "0 of 2 receiver" in response.message
     assert len(response.result.grasps) == 2 and not response.result.pairs_evaluated
@@ -98,6 +98,8 @@ def test_twenty_clients_in_flight_are_each_answered(graph, ros_node):
             f"(positions {sorted(r.queue_position for r in busy)}), {len(late)} at their deadline"
         )
         assert len(served) >= 1 + MAX_QUEUE
+        # A refusal by a generic exception handler would be a missing validation.
+        assert not [r.message for r in responses if "internal error" in r.message]
         assert all("deadline" in r.message for r in late), [r.message for r in late]
         for r in busy:
             assert not r.success and r.queue_position >= MAX_QUEUE + 2 and "busy" in r.message
