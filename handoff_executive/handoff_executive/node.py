@@ -2,11 +2,16 @@
 
 Names are relative (handoff_ros.graph), shown here as in the default graph:
 
+- topic /handoff/markers (visualization_msgs/MarkerArray, RESULT_QOS): with placement
+  "optimize", the handoff pose chosen and the candidates' scores (handoff_ros.markers);
 - action /execute_handoff (handoff_msgs/action/ExecuteHandoff): goal = the object and
   planning options (n, K, seed, first rank, planning deadline); feedback = the phase and a
   line of text; result = success, the failure code (handoff_msgs/HandoffFailure), the
   phase records, the hander rank and receiver grasp used, the final object pose. One goal
   at a time (there is one simulator): a goal that arrives while another runs is rejected.
+  A bad goal (an object that cannot be loaded; n, K or seed out of the planners' ranges; a
+  first rank beyond K_h; a planning deadline not in [0, 86400] s) ends ABORTED with
+  "refused: <reason>" before anything moves.
   A goal whose handoff failed ends ABORTED with the result filled; a succeeded one
   SUCCEEDED; a cancelled one CANCELED once both arms have stopped where they were (the
   running trajectories are cancelled at once, within one driver step).
@@ -29,8 +34,10 @@ import numpy as np
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
+from visualization_msgs.msg import MarkerArray
 
-from handoff_core.errors import ExecutionCancelledError, HandoffError
+from handoff_core.deadline import check_deadline
+from handoff_core.errors import ExecutionCancelledError, HandoffError, PlanningError
 from handoff_core.execution import ExecutionParams, HandoffExecutive
 from handoff_core.objects import GraspObject
 from handoff_core.params import HanderParams, ReceiverParams
@@ -47,6 +54,7 @@ from handoff_ros import graph
 from handoff_ros.calls import call_service
 from handoff_ros.conversions import matrix_to_pose, object_from_msg
 from handoff_ros.execution_conversions import failure_result, plan_from_msg, result_to_msg
+from handoff_ros.markers import MarkerKey, placement_markers
 from handoff_ros.parameters import (
     ParameterSpec,
     declare,
@@ -58,7 +66,9 @@ from handoff_ros.runtime import spin_node
 
 _DEFAULTS = ExecutionParams()
 PARAMETERS = [
-    ParameterSpec("scene", "scenes/handoff.yaml", "Scene file (relative to the config dir)."),
+    ParameterSpec(
+        "scene", "scenes/handoff.yaml", "Scene file (relative to the config dir).", read_only=True
+    ),
     ParameterSpec("n_hander", _DEFAULTS.n_hander, "Hander annealing iterations n_h.", 1, 10**7),
     ParameterSpec("k_hander", _DEFAULTS.k_hander, "Hander grasps kept K_h.", 1, 100),
     ParameterSpec("n_receiver", _DEFAULTS.n_receiver, "Receiver iterations n_r.", 1, 10**7),
@@ -78,14 +88,16 @@ PARAMETERS = [
         "placement",
         _DEFAULTS.placement,
         "Handoff pose: 'fixed' (the scene's handoff.X_WO) or 'optimize' (chosen, §6.3).",
+        choices=("fixed", "optimize"),
     ),
     ParameterSpec("plan_timeout", 600.0, "Longest wait for /plan_handoff [s].", 1.0, 86400.0),
     ParameterSpec(
         "service_timeout",
         120.0,
-        "Longest wait for one driver or motion-planner call [s].",
+        "Longest wait for one driver or motion-planner call [s] (read at start).",
         1.0,
         3600.0,
+        read_only=True,
     ),
     *mesh_policy_specs(),
 ]
@@ -113,6 +125,8 @@ class HandoffExecutiveNode(Node):
             self, timeout=p["service_timeout"], scene=self._scene, stop=self._cancel
         )
         self._receivers = RosReceiverPort(self, timeout=p["plan_timeout"], stop=self._cancel)
+        self._markers = self.create_publisher(MarkerArray, graph.MARKERS, graph.RESULT_QOS)
+        self._drawn: list[MarkerKey] = []
         self._server = ActionServer(
             self,
             ExecuteHandoff,
@@ -159,7 +173,9 @@ class HandoffExecutiveNode(Node):
 
     def _params(self, goal: ExecuteHandoff.Goal) -> ExecutionParams:
         """The goal's planning options over the parameters; HandoffError when one is out
-        of the planners' ranges (`handoff_core.params.RANGES`)."""
+        of the planners' ranges (`handoff_core.params.RANGES`), the first rank is beyond
+        the K_h grasps planned, or the planning deadline is not in [0, MAX_DEADLINE] s."""
+        check_deadline(goal.planning_deadline, "planning_deadline")
         p = values(self, PARAMETERS)
         params = ExecutionParams(
             scene=self._scene_file,
@@ -174,6 +190,10 @@ class HandoffExecutiveNode(Node):
             placement=str(p["placement"]),
         )
         params.validate()
+        if params.rank > params.k_hander:
+            raise PlanningError(
+                f"rank {params.rank} is beyond the k_hander = {params.k_hander} grasps planned"
+            )
         HanderParams(n_iterations=params.n_hander, k=params.k_hander, seed=params.seed).validate()
         ReceiverParams(
             n_iterations=params.n_receiver, k=params.k_receiver, seed=params.seed
@@ -209,6 +229,7 @@ class HandoffExecutiveNode(Node):
                 motion=Cancellable(self._motion, self._cancel),
                 receivers=Cancellable(self._receivers, self._cancel),
                 cancelled=self._cancel.is_set,
+                on_placement=lambda placement: self._draw(obj, placement),
             )
         except HandoffError as exc:
             log.warning(f"goal refused: {exc}")
@@ -243,6 +264,17 @@ class HandoffExecutiveNode(Node):
             log.warning(f"handoff failed: {result.failure.name}: {result.message}")
             goal_handle.abort()
         return msg
+
+    def _draw(self, obj: GraspObject, placement) -> None:
+        """The chosen handoff pose and the candidates' scores on /handoff/markers."""
+        markers, self._drawn = placement_markers(obj, placement, self._stamp(), self._drawn)
+        self._markers.publish(markers)
+        best = placement.best
+        self.get_logger().info(
+            f"handoff pose chosen at {np.round(best.X_WO[:3, 3], 3).tolist()} m, wrist "
+            f"{np.degrees(best.angle):+.0f} deg: score {best.score:.3f} (fixed pose "
+            f"{placement.fixed.score:.3f}, {len(placement.candidates)} candidates)"
+        )
 
     def _plan(
         self,

@@ -1,4 +1,5 @@
-"""visualization_msgs/MarkerArray of a ranked handoff plan, for /handoff/markers.
+"""visualization_msgs/MarkerArray of a ranked handoff plan, and of the chosen handoff pose,
+for /handoff/markers.
 
 The array starts with a DELETEALL marker (so a new plan replaces the old one in RViz
 or Foxglove), then the object (namespace "object", a TRIANGLE_LIST of its mesh) and,
@@ -10,13 +11,19 @@ Frame: the frame of the request's object pose, spelt "world" or "<arm>_base"; an
 one is the hander arm's base frame "<hander_arm>_base" (e.g. "hander_base"), where the
 object sits at X_BO. The grasp poses of RankedGrasps are X_OG (in the object frame O); a marker is
 placed at X_FO X_OG X_GS.
+
+The handoff pose chosen by handoff_executive (thesis §6.3, `execution.placement`) is drawn
+in "world" in namespaces "handoff_pose" and "placement_scores" (`placement_markers`),
+beside the plan's: no DELETEALL, the markers of the previous placement that are not
+redrawn are DELETEd by (namespace, id).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import lru_cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point
@@ -26,12 +33,16 @@ from visualization_msgs.msg import Marker, MarkerArray
 from handoff_core.errors import GripperError
 from handoff_core.gripper import GripperModel, load_gripper
 from handoff_core.markers import MeshMarker, PlacedGripper, Rgba, ShapeMarker, finger_joints
+from handoff_core.markers import placement_markers as core_placement_markers
 from handoff_core.markers import plan_markers as core_plan_markers
 from handoff_core.objects import GraspObject
 from handoff_core.paths import config_path
 from handoff_core.scene import canonical_frame
 from handoff_msgs.msg import GraspCandidate, RankedGrasps
 from handoff_ros.conversions import matrix_to_pose, object_from_msg, pose_to_matrix
+
+if TYPE_CHECKING:
+    from handoff_core.execution.placement import Placement
 
 DEFAULT_TOP = 3
 """Ranked pairs drawn by default."""
@@ -128,3 +139,31 @@ def plan_markers(
     markers = [clear, mesh_to_msg(mesh, frame_id, stamp)]
     markers += [shape_to_msg(s, frame_id, stamp) for s in shapes]
     return MarkerArray(markers=markers)
+
+
+MarkerKey = tuple[str, int]
+"""(namespace, id) of a marker."""
+
+
+def placement_markers(
+    obj: GraspObject,
+    placement: Placement,
+    stamp: Time,
+    previous: Sequence[MarkerKey] = (),
+    frame_id: str = "world",
+) -> tuple[MarkerArray, list[MarkerKey]]:
+    """The chosen handoff pose and the candidates' score bars (handoff_core.markers), in
+    `frame_id` (the world frame W of the placement's poses), and the keys it drew.
+
+    `previous`: the keys of the last placement drawn; those not drawn again are deleted.
+    """
+    mesh, bars = core_placement_markers(obj, placement)
+    markers = [mesh_to_msg(mesh, frame_id, stamp)]
+    markers += [shape_to_msg(bar, frame_id, stamp) for bar in bars]
+    drawn = [(m.ns, m.id) for m in markers]
+    for ns, marker_id in previous:
+        if (ns, marker_id) not in drawn:
+            gone = _base(frame_id, stamp, ns, marker_id, Marker.CUBE)
+            gone.action = Marker.DELETE
+            markers.append(gone)
+    return MarkerArray(markers=markers), drawn

@@ -31,6 +31,7 @@ from support import node_logs, running_graph
 from handoff_bringup.handoff_demo import Outcome, format_phases, format_result, send_goal
 from handoff_bringup.specs import GraphOptions
 from handoff_core.bag.reader import DecodedMessage, decode_bag
+from handoff_core.markers import HANDOFF_POSE_NAMESPACE, PLACEMENT_NAMESPACE
 from handoff_core.scene import load_scene
 from handoff_msgs.action import ExecuteHandoff
 from handoff_msgs.msg import ObjectDescription
@@ -203,7 +204,8 @@ def test_the_object_goes_from_the_table_to_the_handoff_pose_to_the_final_pose(ru
     assert abs(z_rest - z[:10].mean()) < 1e-3  # resting on the table at the start
     lifted = np.nonzero(z > z_rest + 0.05)[0]
     assert lifted.size, f"the object never rose 5 cm above its rest height {z_rest:.3f} m"
-    handoff = scene.X_WO_handoff[:3, 3]
+    presented = run.outcome.result.handoff_object_pose.pose.position  # placement's choice
+    handoff = np.array([presented.x, presented.y, presented.z])
     near_handoff = np.linalg.norm(p - handoff, axis=1) < 0.03
     assert near_handoff.any(), "the object never came within 3 cm of the handoff pose"
     final = scene.X_WO_final[:3, 3]
@@ -211,6 +213,26 @@ def test_the_object_goes_from_the_table_to_the_handoff_pose_to_the_final_pose(ru
     # in order: table, lifted, at the handoff pose, at the final pose
     i_handoff = int(np.argmax(near_handoff))
     assert lifted[0] < i_handoff
+
+
+def test_the_chosen_handoff_pose_is_drawn_on_the_markers_topic(run: Run):
+    result = run.outcome.result
+    assert result.handoff_pose_score > 0.0  # the executive's placement "optimize"
+    drawn = [
+        marker
+        for m in run.on("/" + names.MARKERS)
+        for marker in m.message.markers
+        if marker.ns == HANDOFF_POSE_NAMESPACE and marker.action == marker.ADD
+    ]
+    assert drawn, "no handoff pose on /handoff/markers"
+    p, q = drawn[-1].pose.position, result.handoff_object_pose.pose.position
+    assert drawn[-1].header.frame_id == "world"
+    assert np.allclose([p.x, p.y, p.z], [q.x, q.y, q.z], atol=1e-6)
+    assert any(
+        marker.ns == PLACEMENT_NAMESPACE
+        for m in run.on("/" + names.MARKERS)
+        for marker in m.message.markers
+    )
 
 
 def test_the_object_stays_above_the_table_between_lift_off_and_place(run: Run):

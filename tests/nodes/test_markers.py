@@ -6,17 +6,25 @@ import numpy as np
 import pytest
 
 pytest.importorskip("visualization_msgs")
+from builtin_interfaces.msg import Time
 from visualization_msgs.msg import Marker
 
+from handoff_core.execution.placement import Candidate, Placement
 from handoff_core.gripper import load_gripper
-from handoff_core.markers import ROLE_COLORS, finger_joints
+from handoff_core.markers import (
+    BAR_PER_SCORE,
+    HANDOFF_POSE_NAMESPACE,
+    PLACEMENT_NAMESPACE,
+    ROLE_COLORS,
+    finger_joints,
+)
 from handoff_core.objects import load_object
 from handoff_core.paths import config_path
 from handoff_core.results import GraspResult
 from handoff_core.transforms import make_pose
 from handoff_msgs.msg import GraspPair, ObjectDescription, RankedGrasp, RankedGrasps
 from handoff_ros import conversions
-from handoff_ros.markers import frame_of, plan_markers
+from handoff_ros.markers import frame_of, placement_markers, plan_markers
 
 HALF = 0.0365  # half side of the Table 5.1 cube [m]
 X_OG_TOP = make_pose(np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, HALF + 0.004])  # palm down on top
@@ -124,3 +132,33 @@ def test_fewer_pairs_than_top_and_missing_receivers(kg3):
     array = plan_markers(plan, top=5)
     namespaces = {m.ns for m in array.markers[1:]}
     assert namespaces == {"object", "hander/rank_1", "receiver/rank_1", "hander/rank_2"}
+
+
+def placement(scores: list[float], chosen: int) -> Placement:
+    """Candidates 10 cm apart along x of W, scored `scores`; the `chosen`-th is best."""
+    candidates = [
+        Candidate(make_pose(np.eye(3), [0.5 + 0.1 * i, 0.0, 0.3]), 0.0, score)
+        for i, score in enumerate(scores)
+    ]
+    return Placement(candidates[chosen], candidates[0], candidates, 0.1)
+
+
+def test_placement_markers_draw_the_chosen_pose_and_delete_stale_bars():
+    cube = load_object("cube")
+    stamp = Time(sec=3)
+    first, drawn = placement_markers(cube, placement([0.5, 2.0, 1.0], 1), stamp)
+    assert all(m.action == Marker.ADD for m in first.markers)  # never a DELETEALL: the
+    assert {m.header.frame_id for m in first.markers} == {"world"}  # plan's markers stay
+    (pose,) = [m for m in first.markers if m.ns == HANDOFF_POSE_NAMESPACE]
+    assert np.allclose(pose_matrix(pose)[:3, 3], [0.6, 0.0, 0.3])
+    bars = [m for m in first.markers if m.ns == PLACEMENT_NAMESPACE]
+    assert len(bars) == 3
+    tallest = max(bars, key=lambda m: m.scale.z)
+    assert np.isclose(tallest.pose.position.x, 0.6) and tallest.color.a == 1.0
+    assert sorted(m.scale.z for m in bars) == pytest.approx(
+        sorted(BAR_PER_SCORE * s for s in (0.5, 2.0, 1.0))
+    )
+    second, _ = placement_markers(cube, placement([1.0, 0.0, 0.0], 0), stamp, drawn)
+    deleted = {(m.ns, m.id) for m in second.markers if m.action == Marker.DELETE}
+    kept = {(m.ns, m.id) for m in second.markers if m.action == Marker.ADD}
+    assert deleted == set(drawn) - kept and len(deleted) == 2  # the two zero-score bars

@@ -39,7 +39,10 @@ by contact forces and friction only, and it is never teleported after the start.
    straight approach along the palm axis in the pre-shape posture); a grasp whose
    closing sweep would touch the hander's hand, or whose hand the hander's opening or
    retreat would touch, is skipped (§3.3.2). The receiver pre-shapes, approaches and
-   closes until its fingers stall.
+   closes until its fingers stall. The phase records how far the chosen grasp's pad
+   contacts lie from an edge of the object's surface (`receiver_rim_margin` [m],
+   `contact_margin.rim_margin`): a pad within millimetres of an edge slides off it as
+   the object moves in the hander's hand while the receiver closes.
 4. Release and retreat: the hander opens towards its pre-shape until it lets go,
    retreats `retreat_distance` along its palm's -z axis (checked against the receiver
    arm and the object), then returns home with the receiver, its hand and the object it
@@ -76,6 +79,7 @@ from handoff_core.errors import ExecutionCancelledError, HandoffError
 from handoff_core.execution.attached import HandModels, HandState
 from handoff_core.execution.choice import GraspChecks, Release
 from handoff_core.execution.codes import HandoffFailure, Phase
+from handoff_core.execution.contact_margin import rim_margin
 from handoff_core.execution.final_pose import final_pose_on_table, pose_error
 from handoff_core.execution.params import ExecutionParams
 from handoff_core.execution.placement import Placement, PlacementChooser
@@ -170,8 +174,12 @@ class HandoffExecutive:
         motion: MotionPort | None = None,
         receivers: ReceiverPort | None = None,
         cancelled: Callable[[], bool] | None = None,
+        on_placement: Callable[[Placement], None] | None = None,
     ) -> None:
+        """`on_placement` is called with the handoff pose chosen (placement "optimize"),
+        as soon as it is chosen (the executive node draws it on /handoff/markers)."""
         self.cancelled = cancelled or (lambda: False)
+        self.on_placement = on_placement or (lambda _placement: None)
         self.params = params or ExecutionParams()
         self.params.validate()
         self.scene: Scene = load_scene(self.params.scene)
@@ -569,6 +577,7 @@ class HandoffExecutive:
             self.placement = chooser.choose(hand.q_fingers, hand.X_GO, pairs, self.obj.mesh, p.seed)
             X_WO_handoff = self.placement.X_WO
             self.result.handoff_pose_score = self.placement.best.score
+            self.on_placement(self.placement)
             r.numbers.update(
                 placement_time=self.placement.seconds,
                 placement_candidates=len(self.placement.candidates),
@@ -644,6 +653,7 @@ class HandoffExecutive:
         self.result.receiver_index = r.numbers["receiver_index"] = i
         self.result.receiver_round = r.numbers["receiver_round"] = round_
         r.numbers["receiver_q_r"] = pair.pair_quality
+        r.numbers["receiver_rim_margin"] = self._rim_margin(pair)
         self.pre_shape[RECEIVER] = q_pre
         self._gripper(RECEIVER, q_pre)
         self._execute(RECEIVER, res.trajectory, "approach")
@@ -732,6 +742,12 @@ class HandoffExecutive:
                 code = HandoffFailure.RECEIVER_APPROACH_COLLISION
         attempts.append((label, code, res))
         return (pair, q_pre, res) if res.success else None
+
+    def _rim_margin(self, pair: ReceiverPair) -> float:
+        """How far the receiver grasp's touching pad contacts are from an edge of the
+        object's surface [m] (`contact_margin.rim_margin`)."""
+        g = pair.receiver
+        return rim_margin(self.obj.mesh, self.hands.grippers[RECEIVER], g.X_OG, g.q_fingers)
 
     def _held_grasp(self, hand: HandState) -> GraspResult:
         """The hander grasp as held (palm pose X_OG and finger joints measured), recording
