@@ -10,6 +10,7 @@ import time
 SECTIONS = (
     "startup",
     "hander",
+    "ik",
     "receiver",
     "motion",
     "trial",
@@ -17,6 +18,7 @@ SECTIONS = (
     "handoff",
     "replan",
     "mesh",
+    "scenes",
 )
 
 

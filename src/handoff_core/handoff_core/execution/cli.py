@@ -1,7 +1,7 @@
 """The `handoff execute` subcommand: the five phases of a handoff in PyBullet, without ROS.
 
-    handoff execute --object ID|MESH [--seed S] [--scene F] [--replan {on,off}]
-                    [--placement {optimize,fixed}] [--json]
+    handoff execute --object ID|MESH [--mesh-scale S] [--seed S] [--scene F]
+                    [--replan {on,off}] [--placement {optimize,fixed}] [--json]
 
 Plans with Algorithm 1 (n_h, K_h, n_r, K_r: the thesis' 70,000 and 6 by default), then
 executes the hander grasp, carry, receiver grasp, release and retreat, and place
@@ -9,8 +9,11 @@ executes the hander grasp, carry, receiver grasp, release and retreat, and place
 held, warm-started from the plan's and with the receiver's IK in the search; `off` uses
 the plan's receivers; without it, a cold re-plan (the default). `--placement optimize`
 chooses the handoff pose for the receiver (`placement`); `fixed` (the default) uses the
-scene's. Progress goes to stderr. With `--json` stdout is exactly
-one JSON object (`HandoffResult.to_dict()`): what PyBullet's C library prints on file
+scene's. `--mesh-scale` converts a mesh file's units to metres (0.001 for millimetres), as
+for `handoff plan`; the mesh's repair and unit warnings go to stderr and, with `--json`,
+into the JSON (`object_mesh`, as `handoff plan` gives them). Progress goes to stderr.
+With `--json` stdout is exactly one JSON object (`HandoffResult.to_dict()` and
+`object_mesh`): what PyBullet's C library prints on file
 descriptor 1 while connecting is moved to stderr (`stdout_to_stderr`). Exit status 0 when
 the handoff succeeded, 1 when it failed (the failure code and its reason are printed),
 2 on bad input. `register(subparsers)` adds the subcommand to the `handoff` parser.
@@ -30,7 +33,9 @@ from handoff_core.errors import HandoffError
 from handoff_core.execution.executive import HandoffExecutive
 from handoff_core.execution.params import ExecutionParams
 from handoff_core.execution.records import HandoffResult
-from handoff_core.scene import DEFAULT_SCENE
+from handoff_core.gripper import reaches_of
+from handoff_core.objects import GraspObject, check_reach, load_object
+from handoff_core.scene import DEFAULT_SCENE, load_scene
 from handoff_core.sim.world import SimParams
 from handoff_core.trial_cli import add_sim_arguments
 
@@ -56,6 +61,9 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
         "execute", help="plan and execute a whole handoff in PyBullet (thesis §1, steps 1-5)"
     )
     p.add_argument("--object", required=True, help="known object id or STL/OBJ/PLY mesh path")
+    p.add_argument(
+        "--mesh-scale", type=float, default=1.0, help="metres per mesh unit (0.001: millimetres)"
+    )
     p.add_argument("--seed", type=int, default=d.seed, help="planner seed")
     p.add_argument("--scene", default=d.scene, help=f"scene file (default {DEFAULT_SCENE})")
     p.add_argument("--rank", type=int, default=d.rank, help="first hander rank tried")
@@ -111,6 +119,20 @@ def execution_params(args: argparse.Namespace) -> ExecutionParams:
     )
 
 
+def execution_object(args: argparse.Namespace) -> GraspObject:
+    """The object of `--object` and `--mesh-scale` (ObjectError for a bad mesh or scale, or
+    one wider than every gripper of the scene opens); its repair and warnings on stderr."""
+    scale = getattr(args, "mesh_scale", 1.0)
+    if not (math.isfinite(scale) and scale > 0):
+        raise HandoffError(f"--mesh-scale must be a positive finite number, got {scale!r}")
+    obj = load_object(args.object, scale=scale)
+    scene = load_scene(args.scene)
+    check_reach(obj, reaches_of({name: arm.gripper for name, arm in scene.arms.items()}))
+    for note in obj.notes:
+        print(f"handoff execute: {note}", file=sys.stderr)
+    return obj
+
+
 def format_result(r: HandoffResult) -> str:
     """One line per phase (outcome, wall and simulated time, the numbers), then the verdict."""
     lines = []
@@ -146,13 +168,14 @@ def cmd_execute(args: argparse.Namespace) -> int:
 
     try:
         with stdout_to_stderr():
-            executive = HandoffExecutive(args.object, execution_params(args), progress)
+            obj = execution_object(args)
+            executive = HandoffExecutive(obj, execution_params(args), progress)
             result = executive.run()
     except HandoffError as exc:
         print(f"handoff execute: error: {exc}", file=sys.stderr)
         return 2
     if args.json:
-        print(json.dumps(result.to_dict(), indent=2))
+        print(json.dumps({**result.to_dict(), "object_mesh": obj.notes_dict()}, indent=2))
     else:
         print(format_result(result))
     return 0 if result.success else 1
