@@ -115,7 +115,7 @@ def test_a_chain_with_a_prismatic_joint_keeps_the_pinocchio_descent():
     model.addFrame(pin.Frame("tip", j2, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
     model.lowerPositionLimit = np.array([-3.0, 0.0])
     model.upperPositionLimit = np.array([3.0, 0.5])
-    arm = ArmModel(model, "tip", Path("inline"))
+    arm = ArmModel(model, "tip", Path("inline"), backend="numba")
     assert arm.chain is None and arm.backend == "pinocchio"
     X = arm.fk(np.array([0.4, 0.3]))
     result = arm.ik(X, restarts=5, rng=np.random.default_rng(0), rotation_tolerance=np.inf)

@@ -8,8 +8,12 @@ IK is Levenberg-Marquardt on the SE(3) log error e = log(X_BT^-1 X_BG*) (the tip
 error in its own frame), damped with lambda = lambda0 + w |e|^2, steps clamped to the
 joint limits, restarted from random configurations within the limits until it converges
 to `position_tolerance` [m] and `rotation_tolerance` [rad] or the restarts run out.
-Each descent runs compiled (`ik_kernel`, for serial revolute chains) or, as the
-reference, with Pinocchio's calls (`backend`); the random starts are drawn here for both.
+Each descent runs with Pinocchio's calls (the default and the reference) or compiled
+(`backend="numba"`, `ik_kernel`, for serial revolute chains: the same steps, 3-5x faster
+per query); the random starts are drawn here for both. The compiled descent is not the
+default yet: an arm_motion_planner node and the test process computing the same
+Cartesian lift with it differed by 1.1e-5 rad (one refinement step more), which the
+Pinocchio descent never does; numba's small matrix products and solves go through BLAS.
 
 A redundant arm (more joints than the pose's 6, the Panda's 7) resolves its redundancy
 toward a rest posture q_rest when one is given (`ik(..., rest=)`): the descent starts
@@ -63,7 +67,7 @@ class ArmModel:
     REST_STEPS = 50
 
     def __init__(
-        self, model: pin.Model, tip_frame: str, source: Path, backend: str = "numba"
+        self, model: pin.Model, tip_frame: str, source: Path, backend: str = "pinocchio"
     ) -> None:
         if backend not in IK_BACKENDS:
             raise RobotError(f"unknown IK backend {backend!r}; choose from {IK_BACKENDS}")
@@ -338,11 +342,11 @@ class ArmModel:
         return best
 
 
-def load_arm(urdf_path: str | Path, tip_frame: str, backend: str = "numba") -> ArmModel:
+def load_arm(urdf_path: str | Path, tip_frame: str, backend: str = "pinocchio") -> ArmModel:
     """Load a URDF with Pinocchio and keep only the joints between the root and `tip_frame`.
 
-    `backend`: the IK descent, compiled (`ik_kernel`, the default) or Pinocchio's (the
-    reference; both take the same steps, tests/core/test_ik_kernel.py).
+    `backend`: the IK descent, Pinocchio's (the default, the reference) or compiled
+    (`ik_kernel`; both take the same steps, tests/core/test_ik_kernel.py).
 
     Raises RobotError for a missing or malformed URDF, an unknown tip frame, or arm joints
     that are not single-coordinate (e.g. URDF `continuous`).
