@@ -26,9 +26,9 @@ import pytest
 
 pytest.importorskip("handoff_msgs")
 
-from support import node_logs, running_graph
+from support import GoalSender, node_logs, running_graph, wait_future
 
-from handoff_bringup.handoff_demo import Outcome, format_phases, format_result, send_goal
+from handoff_bringup.handoff_demo import Outcome, format_phases, format_result
 from handoff_bringup.specs import GraphOptions
 from handoff_core.bag.reader import DecodedMessage, decode_bag
 from handoff_core.markers import HANDOFF_POSE_NAMESPACE, PLACEMENT_NAMESPACE
@@ -100,17 +100,18 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
         parameters={"jaco_sim_driver": {"real_time": "false", "lockstep": "true"}},
     )
     with running_graph(options) as (graph, client):
-        outcome = send_goal(client, goal_of("cube"), timeout=900.0)
+        sender = GoalSender(client)  # one action client for every goal (support.GoalSender)
+        outcome = sender.send(goal_of("cube"), timeout=900.0)
         time.sleep(1.0)  # the goal's last messages (its final status) reach the recorder
         end_ns = time.time_ns()
         refusals = {
-            "unknown object": send_goal(client, goal_of("no_such_object"), timeout=60.0),
-            "mesh outside the roots": send_goal(
-                client, goal_of("", mesh_path="/etc/passwd"), timeout=60.0
+            "unknown object": sender.send(goal_of("no_such_object"), timeout=60.0),
+            "mesh outside the roots": sender.send(
+                goal_of("", mesh_path="/etc/passwd"), timeout=60.0
             ),
-            "k_hander out of range": send_goal(client, goal_of("cube", k_hander=10**6), 60.0),
+            "k_hander out of range": sender.send(goal_of("cube", k_hander=10**6), 60.0),
         }
-        concurrent, cancelled = cancel_while_moving(client)
+        concurrent, cancelled = cancel_while_moving(client, sender)
         time.sleep(1.0)  # let the recorder receive the last messages before it stops
         logs = node_logs(graph)
     assert graph.bag_path is not None
@@ -130,43 +131,30 @@ def goal_of(object_id: str, mesh_path: str = "", **overrides) -> ExecuteHandoff.
     return goal
 
 
-def cancel_while_moving(client) -> tuple[Outcome | None, Cancelled | None]:
+def cancel_while_moving(client, sender: GoalSender) -> tuple[Outcome | None, Cancelled | None]:
     """Send the cube goal again, try a second goal meanwhile, and cancel the first one
     while the hander approaches; then read the arms twice from the simulator."""
-    from rclpy.action import ActionClient
+    moving = threading.Event()
 
-    action = ActionClient(client.node, ExecuteHandoff, names.EXECUTE_HANDOFF)
-    try:
-        moving = threading.Event()
+    def on_feedback(msg) -> None:
+        if msg.feedback.phase == "hander_grasp":
+            moving.set()
 
-        def on_feedback(msg) -> None:
-            if msg.feedback.phase == "hander_grasp":
-                moving.set()
-
-        future = action.send_goal_async(goal_of("cube"), feedback_callback=on_feedback)
-        handle = wait(future, 30.0)
-        assert handle.accepted
-        concurrent = send_goal(client, goal_of("cube"), timeout=30.0)
-        assert moving.wait(300.0), "the goal never reached the hander's grasp"
-        time.sleep(1.5)  # planning the pick and starting the approach
-        t0 = time.monotonic()
-        wait(handle.cancel_goal_async(), 10.0)
-        answer = wait(handle.get_result_async(), 60.0)
-        cancelled = Cancelled(answer.status, time.monotonic() - t0)
-        for _ in range(2):
-            response = client.call(SimMonitor, names.SIM_MONITOR, SimMonitor.Request(), 10.0)
-            cancelled.joints.append({a.arm: list(a.positions) for a in response.arms})
-            time.sleep(0.5)
-        return concurrent, cancelled
-    finally:
-        action.destroy()
-
-
-def wait(future, timeout: float):
-    done = threading.Event()
-    future.add_done_callback(lambda _f: done.set())
-    assert done.wait(timeout), "no answer"
-    return future.result()
+    future = sender.action.send_goal_async(goal_of("cube"), feedback_callback=on_feedback)
+    handle = wait_future(future, 30.0, "goal response")
+    assert handle.accepted
+    concurrent = sender.send(goal_of("cube"), timeout=30.0)
+    assert moving.wait(300.0), "the goal never reached the hander's grasp"
+    time.sleep(1.5)  # planning the pick and starting the approach
+    t0 = time.monotonic()
+    wait_future(handle.cancel_goal_async(), 10.0, "cancel response")
+    answer = wait_future(handle.get_result_async(), 60.0, "result")
+    cancelled = Cancelled(answer.status, time.monotonic() - t0)
+    for _ in range(2):
+        response = client.call(SimMonitor, names.SIM_MONITOR, SimMonitor.Request(), 10.0)
+        cancelled.joints.append({a.arm: list(a.positions) for a in response.arms})
+        time.sleep(0.5)
+    return concurrent, cancelled
 
 
 def test_the_handoff_succeeds(run: Run):

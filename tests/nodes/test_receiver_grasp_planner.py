@@ -55,11 +55,15 @@ def test_algorithm1_over_dds(graph, ros_node):
     assert len(result.grasps) == 3
     q_p = [g.q_p for g in result.grasps]
     assert q_p == sorted(q_p, reverse=True)
+    # at this small n_r a hander grasp may get fewer than K_r (or no) force-closure receivers
+    assert any(len(g.receivers) == 3 for g in result.grasps)
     for g in result.grasps:
-        assert len(g.receivers) == 3
+        assert len(g.receivers) <= 3
+        if not g.receivers:
+            continue
         assert g.q_p == pytest.approx((g.q_r + g.q_h) / 2)  # eq 3.10
         mean = np.mean([r.pair_quality for r in g.receivers])
-        assert g.q_r == pytest.approx(mean)  # eq 3.9 with K_r receivers found
+        assert g.q_r == pytest.approx(mean)  # eq 3.9 over the receivers found
         for r in g.receivers:
             q = r.receiver.pose.orientation
             assert abs(math.sqrt(q.x**2 + q.y**2 + q.z**2 + q.w**2) - 1) < 1e-9
