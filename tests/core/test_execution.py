@@ -64,8 +64,13 @@ def scene():
 
 @pytest.fixture(scope="module")
 def cube_handoff():
-    """The full cube handoff of the default scene (plans Algorithm 1 itself)."""
-    executive = HandoffExecutive("cube", params())
+    """The full cube handoff of the default scene (plans Algorithm 1 itself), as the
+    executive node and `make demo` run it: the receivers re-planned warm with their IK,
+    the handoff pose chosen (thesis §6.3; with IK at the handoff pose in the plan, the
+    fixed pose and a cold re-plan drop the cube at the hander's retreat)."""
+    executive = HandoffExecutive(
+        "cube", params(replan_warm=True, replan_ik=True, placement="optimize")
+    )
     return executive, executive.run()
 
 
