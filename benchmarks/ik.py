@@ -88,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.ik", description=__doc__)
     parser.add_argument("--objects", default="cube,sphere")
     parser.add_argument("--runs", type=int, default=3)
-    args = parser.parse_args(sys.argv[1:] if argv is None and __name__ == "__main__" else argv)
+    args = parser.parse_args([] if argv is None else argv)  # `python -m benchmarks ik`
     print_yardstick()
     print("IK queries, the same targets and starts for both backends:")
     ik_queries("scenes/handoff.yaml", "hander")
@@ -106,4 +106,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(sys.argv[1:]))
