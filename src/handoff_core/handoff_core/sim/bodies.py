@@ -15,6 +15,7 @@ multibody base at its inertial frame I; `ObjectBody` converts to the object fram
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -97,7 +98,15 @@ class ObjectBody:
         friction: float = 0.5,
         spinning_friction: float = 0.0,
         rolling_friction: float = 0.0,
+        shapes: dict | None = None,
     ) -> None:
+        """`shapes`: the client's cache of (collision, visual) shape ids by mesh content.
+
+        PyBullet keeps a mesh shape until its client disconnects (removeBody does not
+        free it, and removeCollisionShape is refused while a body used it), so a world
+        that replaces its object on every reset passes one cache and creates each
+        object's shapes once: its memory stays flat over successive executions.
+        """
         self.client = client
         self.obj = obj
         self.mass_properties = mass_properties(obj.mesh, density)
@@ -113,13 +122,22 @@ class ObjectBody:
         self._X_IO = invert_pose(X_OI)
         # The collision shape is given in the inertial frame I (the multibody base frame).
         V_I = (V - X_OI[:3, 3]) @ X_OI[:3, :3]
-        shape = client.createCollisionShape(client.GEOM_MESH, vertices=V_I.tolist())
-        visual = client.createVisualShape(
-            client.GEOM_MESH,
-            vertices=((np.asarray(obj.mesh.vertices) - X_OI[:3, 3]) @ X_OI[:3, :3]).tolist(),
-            indices=np.asarray(obj.mesh.faces).reshape(-1).tolist(),
-            rgbaColor=[0.85, 0.55, 0.2, 1.0],
-        )
+        V_vis = (np.asarray(obj.mesh.vertices) - X_OI[:3, 3]) @ X_OI[:3, :3]
+        faces = np.asarray(obj.mesh.faces, dtype=np.int64)
+        key = _shape_key(V_I, V_vis, faces)
+        if shapes is not None and key in shapes:
+            shape, visual = shapes[key]
+        else:
+            shape = client.createCollisionShape(client.GEOM_MESH, vertices=V_I.tolist())
+            visual = client.createVisualShape(
+                client.GEOM_MESH,
+                vertices=V_vis.tolist(),
+                indices=faces.reshape(-1).tolist(),
+                rgbaColor=[0.85, 0.55, 0.2, 1.0],
+            )
+            if shapes is not None:
+                shapes[key] = (shape, visual)
+        self.shape_ids = (shape, visual)
         X_WI = np.asarray(X_WO, dtype=float) @ X_OI
         self.id = client.createMultiBody(
             baseMass=self.mass_properties.mass,
@@ -164,6 +182,15 @@ class ObjectBody:
     def remove(self) -> None:
         """Remove the body from the simulation."""
         self.client.removeBody(self.id)
+
+
+def _shape_key(V_I: np.ndarray, V_visual: np.ndarray, faces: np.ndarray) -> str:
+    """Digest of the shapes' content: equal meshes at equal inertial frames share shapes."""
+    h = hashlib.blake2b(digest_size=16)
+    for a in (V_I, V_visual, faces):
+        h.update(np.ascontiguousarray(a).tobytes())
+        h.update(str(a.shape).encode())
+    return h.hexdigest()
 
 
 def create_table(client, size: np.ndarray, X_WT: np.ndarray, friction: float) -> int:

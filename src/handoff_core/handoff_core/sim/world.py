@@ -145,6 +145,7 @@ class SimWorld:
             c, scene.table.size, scene.table.X_WT, self.params.mu_table / self.mu_object
         )
         self.object: ObjectBody | None = None
+        self._object_shapes: dict = {}
 
     # ------------------------------------------------------------------ scene
     def unit(self, name: str) -> ArmUnit:
@@ -164,7 +165,14 @@ class SimWorld:
             return None
         if X_WO is None:
             X_WO = self.scene.object_pose_on_table(obj.vertices)
-        self.object = ObjectBody(self.client, obj, X_WO, self.params.density, self.mu_object)
+        self.object = ObjectBody(
+            self.client,
+            obj,
+            X_WO,
+            self.params.density,
+            self.mu_object,
+            shapes=self._object_shapes,
+        )
         return self.object
 
     def reset_arms(self) -> None:
