@@ -85,25 +85,42 @@ def goal_message(args: argparse.Namespace) -> ExecuteHandoff.Goal:
     )
 
 
-def send_goal(
-    client: GraphClient,
-    goal: ExecuteHandoff.Goal,
-    timeout: float,
-    cancel_after: float = math.nan,
-    say=lambda _text: None,
-) -> Outcome:
-    """Send `goal` to /execute_handoff and wait for its end (at most `timeout` [s])."""
-    action = ActionClient(client.node, ExecuteHandoff, names.EXECUTE_HANDOFF)
-    try:
-        if not action.wait_for_server(timeout_sec=min(timeout, 60.0)):
-            raise HandoffError(f"action {names.EXECUTE_HANDOFF} is not available")
+class GoalClient:
+    """Goals to /execute_handoff through ONE action client on the GraphClient's node.
+
+    The action client lives as long as the node (`GraphClient.close` destroys both):
+    destroying an action client while the GraphClient's thread spins the node can end
+    that thread (rclpy: "action client pointer is invalid"), after which nothing is
+    answered, so a program that sends several goals keeps one GoalClient.
+    """
+
+    def __init__(self, client: GraphClient, wait: float = 60.0) -> None:
+        """Wait at most `wait` [s] for the action server (HandoffError if none)."""
+        self.action = ActionClient(client.node, ExecuteHandoff, names.EXECUTE_HANDOFF)
+        if not self.action.wait_for_server(timeout_sec=wait):
+            raise HandoffError(f"action {names.EXECUTE_HANDOFF} is not available after {wait:g} s")
+
+    def send(
+        self,
+        goal: ExecuteHandoff.Goal,
+        timeout: float,
+        cancel_after: float = math.nan,
+        say=lambda _text: None,
+    ) -> Outcome:
+        """Send `goal`, wait for its end (at most `timeout` [s], else HandoffError).
+
+        `cancel_after` [s]: request a cancel that long after acceptance (the Outcome
+        then gives the seconds from the request to the end). `say` gets each feedback
+        line.
+        """
         feedback: list[ExecuteHandoff.Feedback] = []
 
         def on_feedback(msg) -> None:
             feedback.append(msg.feedback)
             say(f"[{msg.feedback.phase}] {msg.feedback.text}")
 
-        handle = _wait(action.send_goal_async(goal, feedback_callback=on_feedback), 30.0, "goal")
+        sent = self.action.send_goal_async(goal, feedback_callback=on_feedback)
+        handle = wait_future(sent, 30.0, "goal response")
         if not handle.accepted:
             return Outcome(GoalStatus.STATUS_UNKNOWN, None, feedback, accepted=False)
         result_future = handle.get_result_async()
@@ -115,14 +132,14 @@ def send_goal(
                 say(f"cancelling the goal after {cancel_after:g} s")
                 t_cancel = time.monotonic()
                 handle.cancel_goal_async()
-        answer = _wait(result_future, timeout, "result")
+        answer = wait_future(result_future, timeout, "result")
         seconds = time.monotonic() - t_cancel if math.isfinite(t_cancel) else math.nan
         return Outcome(answer.status, answer.result, feedback, cancel_seconds=seconds)
-    finally:
-        action.destroy()
 
 
-def _wait(future, timeout: float, what: str):
+def wait_future(future, timeout: float, what: str):
+    """The future's result once done (it is completed by the GraphClient's spin thread);
+    HandoffError after `timeout` [s]."""
     done = threading.Event()
     future.add_done_callback(lambda _f: done.set())
     if not done.wait(timeout):
@@ -198,7 +215,9 @@ def run(args: argparse.Namespace) -> tuple[Outcome, Graph]:
             say(f"started {', '.join(s.label for s in graph.specs)}; waiting for the graph")
             graph.wait_ready()
             say(f"sending the goal to {graph.name(names.EXECUTE_HANDOFF)}")
-            outcome = send_goal(client, goal_message(args), args.timeout, args.cancel_after, say)
+            outcome = GoalClient(client).send(
+                goal_message(args), args.timeout, args.cancel_after, say
+            )
         finally:
             exits = graph.stop()
     finally:

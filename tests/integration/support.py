@@ -114,40 +114,28 @@ def publish_times(bag: Path) -> dict[tuple[str, int], int]:
 
 
 class GoalSender:
-    """Goals to /execute_handoff through ONE action client on the GraphClient's node, for
-    tests that send many: `handoff_demo.send_goal` makes and destroys an action client per
-    goal, and destroying one while the GraphClient's thread spins the node can end that
-    thread (rclpy: "action client pointer is invalid"), after which no call is answered.
-    The action client goes with the node (`GraphClient.close`)."""
+    """`handoff_demo.GoalClient` for tests (one action client for every goal, `action`):
+    AssertionError, not HandoffError, when the server or an answer does not come."""
 
     def __init__(self, client: GraphClient) -> None:
-        from rclpy.action import ActionClient
+        from handoff_bringup.handoff_demo import GoalClient
+        from handoff_core.errors import HandoffError
 
-        from handoff_msgs.action import ExecuteHandoff
-        from handoff_ros import graph as names
+        try:
+            self._goals = GoalClient(client)
+        except HandoffError as exc:
+            raise AssertionError(str(exc)) from exc
+        self.action = self._goals.action
 
-        self.action = ActionClient(client.node, ExecuteHandoff, names.EXECUTE_HANDOFF)
-        if not self.action.wait_for_server(timeout_sec=60.0):
-            raise AssertionError(f"action {names.EXECUTE_HANDOFF} is not available")
+    def send(self, goal: Any, timeout: float) -> Any:
+        """Send `goal` and wait for its end: a `handoff_demo.Outcome` (not accepted:
+        status UNKNOWN, no result)."""
+        from handoff_core.errors import HandoffError
 
-    def send(self, goal: Any, timeout: float, on_feedback=None) -> Any:
-        """Send `goal` and wait for its end (at most `timeout` [s]): a
-        `handoff_demo.Outcome` (not accepted: status UNKNOWN, no result)."""
-        from handoff_bringup.handoff_demo import Outcome
-
-        feedback: list = []
-
-        def feedback_callback(msg) -> None:
-            feedback.append(msg.feedback)
-            if on_feedback is not None:
-                on_feedback(msg.feedback)
-
-        sent = self.action.send_goal_async(goal, feedback_callback=feedback_callback)
-        handle = wait_future(sent, 30.0, "goal response")
-        if not handle.accepted:
-            return Outcome(0, None, feedback, accepted=False)
-        answer = wait_future(handle.get_result_async(), timeout, "result")
-        return Outcome(answer.status, answer.result, feedback)
+        try:
+            return self._goals.send(goal, timeout)
+        except HandoffError as exc:
+            raise AssertionError(str(exc)) from exc
 
 
 def wait_future(future: Any, timeout: float, what: str) -> Any:
