@@ -243,19 +243,21 @@ class HandoffExecutiveNode(Node):
                 Cancellable(self._world, self._cancel),
             )
         except (HandoffCancelledError, ExecutionCancelledError):
-            log.info("handoff cancelled; both arms stopped")
+            phase, phases = executive.stopped("cancelled")
+            log.info(f"handoff cancelled in {phase}; both arms stopped")
             goal_handle.canceled()
-            return failure_result("cancelled", self._stamp(), "setup")
+            return failure_result("cancelled", self._stamp(), phase, phases)
         except HandoffError as exc:
-            log.warning(f"handoff stopped: {exc}")
+            phase, phases = executive.stopped(str(exc))
+            log.warning(f"handoff stopped in {phase}: {exc}")
             goal_handle.abort()
-            return failure_result(str(exc), self._stamp(), "setup")
+            return failure_result(str(exc), self._stamp(), phase, phases)
         except Exception as exc:  # keep serving: the goal fails with the reason
-            log.error(f"goal failed: {type(exc).__name__}: {exc}")
+            reason = f"internal error: {type(exc).__name__}: {exc}"
+            phase, phases = executive.stopped(reason)
+            log.error(f"goal failed in {phase}: {type(exc).__name__}: {exc}")
             goal_handle.abort()
-            return failure_result(
-                f"internal error: {type(exc).__name__}: {exc}", self._stamp(), "setup"
-            )
+            return failure_result(reason, self._stamp(), phase, phases)
         msg = result_to_msg(result, self._stamp())
         if result.success:
             log.info(f"handoff succeeded in {result.timing.get('total', 0.0):.1f} s")

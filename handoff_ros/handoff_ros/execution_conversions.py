@@ -4,6 +4,7 @@ core `HandoffResult` to the /execute_handoff action's result and feedback."""
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -118,14 +119,18 @@ def result_to_msg(result: HandoffResult, stamp: Time) -> ExecuteHandoff.Result:
     return msg
 
 
-def failure_result(message: str, stamp: Time, phase: str = "") -> ExecuteHandoff.Result:
-    """The result of a goal that ended before its first phase: refused as bad input
-    (`phase` ''), or stopped in the set-up (`phase` 'setup': a missing service, a
-    planning failure, a cancel)."""
+def failure_result(
+    message: str, stamp: Time, phase: str = "", phases: Sequence[PhaseRecord] = ()
+) -> ExecuteHandoff.Result:
+    """The result of a goal that ended outside physics: refused as bad input (`phase`
+    ''), or stopped by a cancel or an error of the graph (a service that is missing or
+    died, a planning failure) in `phase` ('setup' before the first phase), with the
+    `phases` recorded until then. No failure code: nothing physical failed."""
     msg = ExecuteHandoff.Result()
     msg.success = False
     msg.failure.code = int(HandoffFailure.NONE)
     msg.failed_phase = phase
+    msg.phases = [phase_to_msg(r) for r in phases]
     msg.message = message
     msg.receiver_index = -1
     msg.receiver_round = -1

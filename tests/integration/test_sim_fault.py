@@ -134,6 +134,10 @@ def test_simulator_killed_mid_trajectory(tmp_path: Path):
         assert not first.result.success
         message = first.result.message
         assert SIM in message and "/hander/execute_trajectory" in message, message
+        # it stopped in the hander's grasp (its first motion), recorded up to the kill
+        assert first.result.failed_phase == "hander_grasp", first.result.failed_phase
+        assert [p.phase for p in first.result.phases] == ["hander_grasp"]
+        assert not first.result.phases[0].success and SIM in first.result.phases[0].message
         # the bring-up starts the driver again (launch's respawn)
         assert wait_until(lambda: bool(graph.check()) or graph.respawned == [SIM], WAIT)
         assert graph.respawned == [SIM], node_logs(graph)[-6000:]

@@ -298,6 +298,21 @@ class HandoffExecutive:
         return self._X_B(arm, X_WG)
 
     # ------------------------------------------------------------------ bookkeeping
+    def stopped(self, message: str) -> tuple[str, list[PhaseRecord]]:
+        """(phase, records) of a run that an error outside physics ended (a port whose
+        server died, a cancel): the phase that was running, "setup" before the first
+        one, and the phase records so far, the running one ended as failed with
+        `message` (its wall time up to now; the world may no longer answer).
+        """
+        record = self.record
+        if record is None:
+            return "setup", []
+        if not record.message:
+            record.success = False
+            record.message = message
+            record.wall_time = time.perf_counter() - self._t_wall
+        return record.phase.value, list(self.result.phases)
+
     def _check_cancel(self) -> None:
         """ExecutionCancelledError once `cancelled()` holds (between two steps of work)."""
         if self.cancelled():
@@ -307,8 +322,8 @@ class HandoffExecutive:
         self._check_cancel()
         self.record = PhaseRecord(phase)
         self.result.phases.append(self.record)
-        self.world.begin_phase(phase.value)
         self._t_wall = time.perf_counter()
+        self.world.begin_phase(phase.value)
         self._t_sim = self.world.time
         self.progress(phase.value, "started")
         return self.record

@@ -1,0 +1,55 @@
+"""A handoff that an error outside physics stops (a port whose server died, a cancel)
+reports the phase it stopped in and the phases recorded until then, not "setup"."""
+
+from __future__ import annotations
+
+import pytest
+
+from handoff_core.errors import HandoffError
+from handoff_core.execution import ExecutionParams, HandoffExecutive
+from handoff_core.execution.ports import SimWorldPort
+from handoff_core.results import HandoffPlan
+
+
+class DyingWorld:
+    """The in-process world, whose driver "dies" when phase `dies_in` begins."""
+
+    def __init__(self, world: SimWorldPort, dies_in: str) -> None:
+        self._world, self._dies_in = world, dies_in
+
+    def __getattr__(self, name):
+        return getattr(self._world, name)
+
+    @property
+    def time(self) -> float:
+        return self._world.time
+
+    def begin_phase(self, name: str) -> None:
+        self._world.begin_phase(name)
+        if name == self._dies_in:
+            raise HandoffError("the simulator driver (test): its server left the graph")
+
+
+@pytest.fixture(scope="module")
+def executive():
+    return HandoffExecutive("cube", ExecutionParams(seed=1, n_hander=1000, n_receiver=1000))
+
+
+def test_before_the_first_phase_it_is_setup(executive):
+    assert executive.stopped("why") == ("setup", [])
+
+
+def test_stopped_in_a_phase_names_it_with_its_record(executive):
+    e = executive
+    world = SimWorldPort(e.scene, ("hander", "receiver"), e.params.sim, e.obj)
+    try:
+        plan = HandoffPlan(e.obj.name, [], True, {}, {})
+        with pytest.raises(HandoffError, match="left the graph"):
+            e.run(plan, DyingWorld(world, "hander_grasp"))
+        phase, records = e.stopped("the simulator driver died")
+    finally:
+        world.close()
+    assert phase == "hander_grasp"
+    assert [r.phase.value for r in records] == ["hander_grasp"]
+    assert not records[0].success and records[0].message == "the simulator driver died"
+    assert records[0].wall_time >= 0.0
