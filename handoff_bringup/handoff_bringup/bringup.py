@@ -37,6 +37,7 @@ from handoff_bringup.errors import BringupError
 from handoff_bringup.lifecycle import Graph
 from handoff_bringup.specs import GraphOptions
 from handoff_bringup.supervisor import ChildExit
+from handoff_core.scene import DEFAULT_SCENE
 from handoff_ros.graph import EXECUTIVE, GRAPH_NODES
 from handoff_ros.signals import StopSignal
 
@@ -50,6 +51,20 @@ def _parameter_option(values: list[str]) -> dict[str, dict[str, str]]:
             raise BringupError(f"--param {item!r} is not NODE:NAME:=VALUE")
         out.setdefault(node, {})[name] = value
     return out
+
+
+def add_request_arguments(parser: argparse.ArgumentParser, whose: str) -> None:
+    """The planning request's options shared by `demo` and `handoff_demo`: the object,
+    the scene, n and K of both planners and the seed (0 and < 0: `whose` parameters),
+    and --verbose."""
+    parser.add_argument("--object", default="", help="known id or mesh path (default: scene's)")
+    parser.add_argument("--scene", default=DEFAULT_SCENE, help="scene file (config-relative)")
+    for name in ("n_hander", "k_hander", "n_receiver", "k_receiver"):
+        parser.add_argument(
+            f"--{name.replace('_', '-')}", type=int, default=0, help=f"{name} (0: {whose})"
+        )
+    parser.add_argument("--seed", type=int, default=-1, help=f"seed (< 0: {whose})")
+    parser.add_argument("--verbose", action="store_true", help="echo the nodes' output")
 
 
 def add_graph_arguments(parser: argparse.ArgumentParser) -> None:

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 
-from handoff_bringup.bringup import add_graph_arguments, graph_options
+from handoff_bringup.bringup import add_graph_arguments, add_request_arguments, graph_options
 from handoff_bringup.client import CallError, GraphClient, Received
 from handoff_bringup.errors import BringupError
 from handoff_bringup.lifecycle import Graph
@@ -427,16 +427,9 @@ def format_steps(report: PipelineReport) -> str:
 def build_parser() -> argparse.ArgumentParser:
     """The demo's options (the graph's, plus the request and the lift)."""
     parser = argparse.ArgumentParser(prog="demo", description=__doc__.splitlines()[0])
-    parser.add_argument("--object", default="", help="known id or mesh path (default: scene's)")
-    parser.add_argument("--scene", default=DEFAULT_SCENE, help="scene file (config-relative)")
-    for name in ("n_hander", "k_hander", "n_receiver", "k_receiver"):
-        parser.add_argument(
-            f"--{name.replace('_', '-')}", type=int, default=0, help=f"{name} (0: node's)"
-        )
-    parser.add_argument("--seed", type=int, default=-1, help="seed (< 0: node's)")
+    add_request_arguments(parser, "node's")
     parser.add_argument("--plan-timeout", type=float, default=900.0, help="s for /plan_handoff")
     parser.add_argument("--lift", type=float, default=0.10, help="lift height [m]")
-    parser.add_argument("--verbose", action="store_true", help="echo the nodes' output")
     add_graph_arguments(parser)
     return parser
 

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from action_msgs.msg import GoalStatus
 from rclpy.action import ActionClient
 
-from handoff_bringup.bringup import add_graph_arguments, graph_options
+from handoff_bringup.bringup import add_graph_arguments, add_request_arguments, graph_options
 from handoff_bringup.client import GraphClient
 from handoff_bringup.errors import BringupError
 from handoff_bringup.lifecycle import Graph
@@ -177,13 +177,7 @@ def format_result(result: ExecuteHandoff.Result) -> str:
 def build_parser() -> argparse.ArgumentParser:
     """The demo's options (the graph's, plus the goal)."""
     parser = argparse.ArgumentParser(prog="handoff_demo", description=__doc__.splitlines()[0])
-    parser.add_argument("--object", default="", help="known id or mesh path (default: scene's)")
-    parser.add_argument("--scene", default=DEFAULT_SCENE, help="scene file (config-relative)")
-    for name in ("n_hander", "k_hander", "n_receiver", "k_receiver"):
-        parser.add_argument(
-            f"--{name.replace('_', '-')}", type=int, default=0, help=f"{name} (0: executive's)"
-        )
-    parser.add_argument("--seed", type=int, default=-1, help="seed (< 0: the executive's)")
+    add_request_arguments(parser, "the executive's")
     parser.add_argument("--rank", type=int, default=0, help="first hander rank (0: 1)")
     parser.add_argument("--planning-deadline", type=float, default=0.0, help="s (0: planner's)")
     parser.add_argument("--timeout", type=float, default=1800.0, help="s for the whole goal")
@@ -193,7 +187,6 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="simulate in real time between commands too (default: lockstep, flat out)",
     )
-    parser.add_argument("--verbose", action="store_true", help="echo the nodes' output")
     add_graph_arguments(parser)
     parser.set_defaults(nodes=",".join(HANDOFF_NODES))
     return parser
