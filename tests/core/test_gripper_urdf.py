@@ -257,7 +257,7 @@ def test_the_jaw_closes_in_pybullet_until_it_stalls_with_its_rated_force(tmp_pat
     import pybullet
     from pybullet_utils.bullet_client import BulletClient
 
-    from handoff_core.sim.gripper import HOLDING, GripperController, GripperParams
+    from handoff_core.sim.gripper import HOLDING
     from handoff_core.sim.quiet import silenced_fds
     from handoff_core.sim.robot import SimArm
     from handoff_core.sim.world import SimParams
@@ -279,32 +279,11 @@ def test_the_jaw_closes_in_pybullet_until_it_stalls_with_its_rated_force(tmp_pat
         arm.reset(np.array([0.0, 3.4, 1.4, 0.0, 2.0, 0.0]), jaw.q_open)
         for j in arm.arm_indices:  # hold the arm still
             client.setJointMotorControl2(arm.id, j, client.VELOCITY_CONTROL, force=500.0)
-        state = client.getLinkState(arm.id, arm.palm_index, computeForwardKinematics=True)
-        from handoff_core.transforms import quat_to_matrix
-
-        R_WG = quat_to_matrix(np.array(state[5]))
-        p_WB = np.array(state[4]) + R_WG @ np.array([0.0, 0.0, 0.025])
-        block = client.createMultiBody(
-            0.0,
-            client.createCollisionShape(client.GEOM_BOX, halfExtents=[0.02, 0.02, 0.02]),
-            basePosition=p_WB.tolist(),
-            baseOrientation=state[5],
-        )
         force = jaw.grip_force / len(jaw.fingers)
-        gripper = GripperController(arm, jaw, force, GripperParams())
-        gripper.close()
-        dt = sim.time_step
-        for _ in range(int(3.0 / dt)):
-            client.stepSimulation()
-            gripper.step(dt)
-            if gripper.done:
-                break
+        gripper, block, q_closed = close_on_block(client, arm, jaw, force, 0.025, 0.02)
         assert gripper.state == HOLDING and not gripper.timed_out
         # each finger travelled (110 mm - 40 mm) / 2 = 35 mm onto the block
-        np.testing.assert_allclose(gripper.positions(), [0.035, 0.035], atol=2e-3)
-        for _ in range(int(0.5 / dt)):  # hold half a second
-            client.stepSimulation()
-            gripper.step(dt)
+        np.testing.assert_allclose(q_closed, [0.035, 0.035], atol=2e-3)
         pushes = [client.getJointState(arm.id, j)[3] for j in arm.finger_indices]
         contacts = client.getContactPoints(arm.id, block)
         normal = {
@@ -315,6 +294,39 @@ def test_the_jaw_closes_in_pybullet_until_it_stalls_with_its_rated_force(tmp_pat
         np.testing.assert_allclose(list(normal.values()), force, rtol=0.05)
     finally:
         client.disconnect()
+
+
+def close_on_block(client, arm, hand, force: float, offset: float, half: float):
+    """A fixed cube of half-size `half` [m] centred `offset` [m] along the palm link's z
+    axis; the gripper closed on it with `force` [N] per finger until it is done (at most
+    3 s), then held 0.5 s. Returns (the controller, the block's id, the finger positions
+    when the closing was done)."""
+    from handoff_core.sim.gripper import GripperController, GripperParams
+    from handoff_core.sim.world import SimParams
+    from handoff_core.transforms import quat_to_matrix
+
+    state = client.getLinkState(arm.id, arm.palm_index, computeForwardKinematics=True)
+    R_WL = quat_to_matrix(np.array(state[5]))
+    p_WB = np.array(state[4]) + R_WL @ np.array([0.0, 0.0, offset])
+    block = client.createMultiBody(
+        0.0,
+        client.createCollisionShape(client.GEOM_BOX, halfExtents=[half] * 3),
+        basePosition=p_WB.tolist(),
+        baseOrientation=state[5],
+    )
+    gripper = GripperController(arm, hand, force, GripperParams())
+    gripper.close()
+    dt = SimParams().time_step
+    for _ in range(int(3.0 / dt)):
+        client.stepSimulation()
+        gripper.step(dt)
+        if gripper.done:
+            break
+    q_closed = gripper.positions()
+    for _ in range(int(0.5 / dt)):
+        client.stepSimulation()
+        gripper.step(dt)
+    return gripper, block, q_closed
 
 
 def test_the_committed_kg3_urdf_is_the_generators_output():
@@ -332,11 +344,10 @@ def test_the_panda_hand_from_the_pybullet_urdf_plans_and_closes_until_it_stalls(
     import pybullet_data
     from pybullet_utils.bullet_client import BulletClient
 
-    from handoff_core.sim.gripper import HOLDING, GripperController, GripperParams
+    from handoff_core.sim.gripper import HOLDING
     from handoff_core.sim.quiet import silenced_fds
     from handoff_core.sim.robot import SimArm
     from handoff_core.sim.world import SimParams
-    from handoff_core.transforms import quat_to_matrix
 
     hand = load_gripper(config_path("grippers/panda_hand.yaml"))
     assert hand.link_names == ["panda_hand", "panda_leftfinger", "panda_rightfinger"]
@@ -364,28 +375,10 @@ def test_the_panda_hand_from_the_pybullet_urdf_plans_and_closes_until_it_stalls(
         arm.reset(np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8]), hand.q_open)
         for j in arm.arm_indices:
             client.setJointMotorControl2(arm.id, j, client.VELOCITY_CONTROL, force=500.0)
-        state = client.getLinkState(arm.id, arm.palm_index, computeForwardKinematics=True)
-        R_WL = quat_to_matrix(np.array(state[5]))
-        p_WG = np.array(state[4]) + R_WL @ np.array([0.0, 0.0, 0.0584 + 0.035])  # fingers' middle
-        block = client.createMultiBody(
-            0.0,
-            client.createCollisionShape(client.GEOM_BOX, halfExtents=[0.03, 0.03, 0.03]),
-            basePosition=p_WG.tolist(),
-            baseOrientation=state[5],
-        )
         force = hand.grip_force / len(hand.fingers)
-        gripper = GripperController(arm, hand, force, GripperParams())
-        gripper.close()
-        dt = sim.time_step
-        for _ in range(int(3.0 / dt)):
-            client.stepSimulation()
-            gripper.step(dt)
-            if gripper.done:
-                break
+        # the block between the fingers' middles, 58.4 mm + 35 mm along the hand's z
+        gripper, block, _ = close_on_block(client, arm, hand, force, 0.0584 + 0.035, 0.03)
         assert gripper.state == HOLDING and not gripper.timed_out
-        for _ in range(int(0.5 / dt)):
-            client.stepSimulation()
-            gripper.step(dt)
         q = gripper.positions()
         assert np.all(q < 0.035) and np.all(q > 0.025), q  # stopped on the block
         pushes = [client.getJointState(arm.id, j)[3] for j in arm.finger_indices]
