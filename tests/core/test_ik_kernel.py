@@ -1,8 +1,13 @@
 """The compiled IK descent (handoff_core.ik_kernel) against Pinocchio, piece by piece and
-whole solves against the Pinocchio reference (arm.ArmModel, backend "pinocchio")."""
+whole solves against the Pinocchio reference (arm.ArmModel, backend "pinocchio"), and
+bit-identical solves in fresh processes with other BLAS thread counts."""
 
 from __future__ import annotations
 
+import inspect
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -106,6 +111,66 @@ def test_solves_take_the_reference_steps(scene, role, rest):
             assert np.allclose(reference.fk(a.q)[:3, 3], X[:3, 3], atol=1e-3)
         outcomes.append(a.success)
     assert 0 < sum(outcomes) < len(outcomes)  # both kinds of target were tried
+
+
+def solve_digest(arms: list[tuple[str, str]], targets: int = 50) -> str:
+    """SHA-256 of the joints, residuals and iterations of `targets` solves per arm (URDF
+    path, tip frame), a third of the targets moved off; a redundant arm solves toward a
+    rest posture. Self-contained: a fresh process runs its source (below)."""
+    import hashlib
+
+    import numpy as np
+
+    from handoff_core.arm import load_arm
+
+    digest = hashlib.sha256()
+    for urdf, tip in arms:
+        arm = load_arm(urdf, tip, "numba")
+        rng = np.random.default_rng(7)
+        q_rest = 0.5 * (arm.lower + arm.upper) if arm.nq > 6 else None
+        for i in range(targets):
+            X = arm.fk(arm.random_configuration(rng))
+            if i % 3 == 1:
+                X[:3, 3] += rng.normal(0.0, 0.1, 3)
+            r = arm.ik(X, restarts=3, rng=np.random.default_rng(i), rest=q_rest)
+            digest.update(r.q.tobytes())
+            digest.update(np.array([r.position_error, r.rotation_error, r.iterations]).tobytes())
+    return digest.hexdigest()
+
+
+def test_solves_are_bit_identical_in_other_processes_whatever_their_blas_threads():
+    """What a node and its client need to plan the same motion: the same descent, bit for
+    bit, in two fresh processes with 1 and 2 BLAS/OpenMP threads and in this one (the
+    kernel calls no BLAS, `ik_kernel`'s docstring)."""
+    arms = []
+    for scene, role in (
+        ("scenes/handoff.yaml", "hander"),
+        ("scenes/jaco_to_panda.yaml", "receiver"),
+    ):
+        placement = load_scene(scene).arm(role)
+        arms.append((str(placement.urdf), load_gripper(placement.gripper).palm_link))
+    code = f"{inspect.getsource(solve_digest)}\nprint(solve_digest({arms!r}))"
+    here = os.path.dirname(os.path.dirname(ik_kernel.__file__))  # where handoff_core is
+    children = []
+    for threads in ("1", "2"):
+        env = dict(os.environ, OMP_NUM_THREADS=threads, OPENBLAS_NUM_THREADS=threads)
+        env["MKL_NUM_THREADS"] = threads
+        env["PYTHONPATH"] = os.pathsep.join([here, env.get("PYTHONPATH", "")])
+        children.append(
+            subprocess.Popen(
+                [sys.executable, "-c", code],
+                env=env,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+        )
+    digests = []
+    for child in children:
+        out, err = child.communicate(timeout=300)
+        assert child.returncode == 0, err[-2000:]
+        digests.append(out.split()[-1])
+    assert digests == [solve_digest(arms)] * 2
 
 
 def test_a_chain_with_a_prismatic_joint_keeps_the_pinocchio_descent():

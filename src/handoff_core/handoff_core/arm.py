@@ -11,9 +11,13 @@ to `position_tolerance` [m] and `rotation_tolerance` [rad] or the restarts run o
 Each descent runs with Pinocchio's calls (the default and the reference) or compiled
 (`backend="numba"`, `ik_kernel`, for serial revolute chains: the same steps, 3-5x faster
 per query); the random starts are drawn here for both. The compiled descent is not the
-default yet: an arm_motion_planner node and the test process computing the same
-Cartesian lift with it differed by 1.1e-5 rad (one refinement step more), which the
-Pinocchio descent never does; numba's small matrix products and solves go through BLAS.
+default yet: with it, an arm_motion_planner node and the test process computing the same
+Cartesian lift (tests/nodes/test_motion_port.py) differed by 1.1e-5 rad. Not in the
+descent, which is bit for bit the same in every process (`ik_kernel` calls no BLAS): the
+node's target, through a Pose message, is 1 ulp off, and the lift's segment count in
+`motion.approach.cartesian_path`, ceil(0.1 m / 5 mm), is 20 or 21 on that ulp. The
+Pinocchio descent lands on the same side there by chance (ulp changes of the target flip
+it as often); the default changes once the segment count tolerates them.
 
 A redundant arm (more joints than the pose's 6, the Panda's 7) resolves its redundancy
 toward a rest posture q_rest when one is given (`ik(..., rest=)`): the descent starts

@@ -13,6 +13,14 @@ Pinocchio defines it:
 - the error e = log6(X_BT^-1 X_BT*) ([v; w], Pinocchio's order) and its Jacobian
   Jlog6 (the SE(3) log's, in closed form), Je = Jlog6(X_BT*^-1 X_BT) J.
 
+The step solves the damped normal equations (Je Je^T + lambda I) y = e, symmetric
+positive definite for lambda > 0, by Cholesky (`_normal_factor`, `_normal_step`; the
+reference uses `np.linalg.solve`'s LU), and every product is a loop of this module with a
+fixed summation order: no BLAS or LAPACK call (numba's `@` and `np.linalg` call them even
+on 3x3 arrays), so a descent's result is a function of its inputs alone, bit for bit the
+same in every process whatever its BLAS threads (tests/core/test_ik_kernel.py runs it in
+two processes), and the loops are cheaper than the calls on these sizes.
+
 `ArmModel` keeps drawing the random starts, so both implementations take the same
 starts from the same generator; tests/core/test_ik_kernel.py checks the pieces against
 Pinocchio (log6, Jlog6, the frame Jacobian) and whole solves against the reference.
@@ -130,11 +138,49 @@ def local_jacobian(p, w, X_BT):
 
 
 @njit(cache=True)
+def _dot3(a, b):
+    """a . b of two 3-vectors, summed left to right."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@njit(cache=True)
+def _mul(A, B):
+    """A B (m, n) of A (m, k) and B (k, n), each entry summed over k in order."""
+    m, k, n = A.shape[0], A.shape[1], B.shape[1]
+    C = np.empty((m, n))
+    for i in range(m):
+        for j in range(n):
+            s = 0.0
+            for r in range(k):
+                s += A[i, r] * B[r, j]
+            C[i, j] = s
+    return C
+
+
+@njit(cache=True)
+def _rotation_error(X, X_des):
+    """The angle [rad] of R_BT^T R_BT*, the tip's rotation error."""
+    R = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            R[i, j] = X[0, i] * X_des[0, j] + X[1, i] * X_des[1, j] + X[2, i] * X_des[2, j]
+    rv, _ = log3(R)
+    return math.sqrt(_dot3(rv, rv))
+
+
+@njit(cache=True)
+def _position_error(X, X_des):
+    """|p_BT* - p_BT| [m]."""
+    dx, dy, dz = X_des[0, 3] - X[0, 3], X_des[1, 3] - X[1, 3], X_des[2, 3] - X[2, 3]
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@njit(cache=True)
 def log3(R):
     """The rotation vector (3,) of R (3, 3) and its angle theta [rad] in [0, pi]."""
     c = min(1.0, max(-1.0, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)))
     vee = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    theta = math.atan2(0.5 * math.sqrt((vee**2).sum()), c)  # acos loses half the digits at pi
+    theta = math.atan2(0.5 * math.sqrt(_dot3(vee, vee)), c)  # acos loses half the digits at pi
     if theta < 1e-4:
         return 0.5 * (1.0 + theta * theta / 6.0) * vee, theta
     if math.pi - theta > 1e-3:
@@ -146,7 +192,7 @@ def log3(R):
         if B[j, j] > B[k, k]:
             k = j
     a = B[:, k] / math.sqrt(max(B[k, k], 1e-300))
-    if a @ vee < 0.0:
+    if _dot3(a, vee) < 0.0:
         a = -a
     return theta * a, theta
 
@@ -174,7 +220,7 @@ def log6(X):
     p = np.ascontiguousarray(X[:3, 3])
     alpha, beta, _ = _coefficients(theta)
     out = np.zeros(6)
-    out[:3] = alpha * p - 0.5 * np.cross(w, p) + beta * (w @ p) * w
+    out[:3] = alpha * p - 0.5 * np.cross(w, p) + beta * _dot3(w, p) * w
     out[3:] = w
     return out
 
@@ -191,21 +237,24 @@ def jlog6(X):
     p = np.ascontiguousarray(X[:3, 3])
     alpha, beta, bdot = _coefficients(theta)
     A = alpha * np.eye(3) + beta * np.outer(w, w) + 0.5 * _skew(w)
-    wp = w @ p
+    wp = _dot3(w, p)
     v = bdot * wp * w - (theta * theta * bdot + 2.0 * beta) * p
     C = np.outer(v, w) + beta * np.outer(w, p) + wp * beta * np.eye(3) + 0.5 * _skew(p)
     J = np.zeros((6, 6))
     J[:3, :3] = A
     J[3:, 3:] = A
-    J[:3, 3:] = C @ A
+    J[:3, 3:] = _mul(C, A)
     return J
 
 
 @njit(cache=True)
 def _inverse(X):
+    """X^-1 of a rigid transform (4, 4): [R^T, -R^T p]."""
     out = np.eye(4)
-    out[:3, :3] = X[:3, :3].T
-    out[:3, 3] = -(X[:3, :3].T @ X[:3, 3])
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = X[j, i]
+        out[i, 3] = -(X[0, i] * X[0, 3] + X[1, i] * X[1, 3] + X[2, i] * X[2, 3])
     return out
 
 
@@ -215,35 +264,90 @@ def _task(X_PJ, axes, X_JT, q, X_des):
     p, w, X = chain_fk(X_PJ, axes, X_JT, q)
     iMd = _compose(_inverse(X), X_des)
     err = log6(iMd)
-    Je = jlog6(_inverse(iMd)) @ local_jacobian(p, w, X)
-    pe = math.sqrt(((X_des[:3, 3] - X[:3, 3]) ** 2).sum())
-    re = math.sqrt((err[3:] ** 2).sum())
+    Je = _mul(jlog6(_inverse(iMd)), local_jacobian(p, w, X))
+    pe = _position_error(X, X_des)
+    re = math.sqrt(err[3] * err[3] + err[4] * err[4] + err[5] * err[5])
     return err, Je, pe, re
 
 
 @njit(cache=True)
-def _null_pull(Je, damping, q, rest, gain):
+def _normal_factor(Je, damping):
+    """L (6, 6) lower triangular, L L^T = Je Je^T + damping I (Cholesky).
+
+    The damped normal matrix is symmetric positive definite for damping > 0 (its
+    eigenvalues are at least `damping`), so the factorization needs no pivoting; only
+    its lower triangle is formed.
+    """
+    m, n = Je.shape
+    L = np.zeros((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            s = 0.0
+            for k in range(n):
+                s += Je[i, k] * Je[j, k]
+            if i == j:
+                s += damping
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = math.sqrt(s) if i == j else s / L[j, j]
+    return L
+
+
+@njit(cache=True)
+def _normal_step(Je, L, r):
+    """Je^T (Je Je^T + damping I)^-1 r (n,), with L from `_normal_factor`: forward then
+    back substitution, then the product with Je^T."""
+    m, n = Je.shape
+    y = np.empty(m)
+    for i in range(m):
+        s = r[i]
+        for k in range(i):
+            s -= L[i, k] * y[k]
+        y[i] = s / L[i, i]
+    for i in range(m - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, m):
+            s -= L[k, i] * y[k]
+        y[i] = s / L[i, i]
+    out = np.empty(n)
+    for j in range(n):
+        s = 0.0
+        for i in range(m):
+            s += Je[i, j] * y[i]
+        out[j] = s
+    return out
+
+
+@njit(cache=True)
+def _null_pull(Je, L, q, rest, gain):
+    """gain (q_rest - q) projected into the null space of Je (`arm.ArmModel._null_pull`)."""
+    m, n = Je.shape
     pull = gain * (rest - q)
-    return pull - Je.T @ np.linalg.solve(Je @ Je.T + damping, Je @ pull)
+    Jp = np.empty(m)
+    for i in range(m):
+        s = 0.0
+        for j in range(n):
+            s += Je[i, j] * pull[j]
+        Jp[i] = s
+    return pull - _normal_step(Je, L, Jp)
 
 
 @njit(cache=True)
 def _toward_rest(X_PJ, axes, X_JT, X_des, q, rest, lower, upper, tol_p, tol_r, gain, damp0, steps):
     pe = re = 0.0
-    damping = damp0 * np.eye(6)
     spent = True
     for _ in range(steps):
         err, Je, _, _ = _task(X_PJ, axes, X_JT, q, X_des)
-        dq = _null_pull(Je, damping, q, rest, gain)
-        dq += Je.T @ np.linalg.solve(Je @ Je.T + damping, err)
+        L = _normal_factor(Je, damp0)
+        dq = _null_pull(Je, L, q, rest, gain)
+        dq += _normal_step(Je, L, err)
         if np.abs(dq).max() < 1e-4:
             spent = False
             break
         q_new = np.minimum(np.maximum(q + dq, lower), upper)
         _, _, X = chain_fk(X_PJ, axes, X_JT, q_new)
-        pe_new = math.sqrt(((X_des[:3, 3] - X[:3, 3]) ** 2).sum())
-        rv, _ = log3(np.ascontiguousarray(X[:3, :3].T) @ np.ascontiguousarray(X_des[:3, :3]))
-        re_new = math.sqrt((rv**2).sum())
+        pe_new = _position_error(X, X_des)
+        re_new = _rotation_error(X, X_des)
         if pe_new > tol_p or re_new > tol_r:
             spent = False
             break
@@ -251,8 +355,7 @@ def _toward_rest(X_PJ, axes, X_JT, X_des, q, rest, lower, upper, tol_p, tol_r, g
     if spent:
         return q, pe, re
     _, _, X = chain_fk(X_PJ, axes, X_JT, q)
-    rv, _ = log3(np.ascontiguousarray(X[:3, :3].T) @ np.ascontiguousarray(X_des[:3, :3]))
-    return q, math.sqrt(((X_des[:3, 3] - X[:3, 3]) ** 2).sum()), math.sqrt((rv**2).sum())
+    return q, _position_error(X, X_des), _rotation_error(X, X_des)
 
 
 @njit(cache=True)
@@ -261,11 +364,15 @@ def solve(
     rest, use_rest, damp0, damp, max_step, gain, rest_steps,
 ):  # fmt: skip
     """One Levenberg-Marquardt descent from q: (q, position err [m], rotation err [rad],
-    iterations), exactly `arm.ArmModel._solve`'s steps (`rest` used when `use_rest`)."""
+    iterations), exactly `arm.ArmModel._solve`'s steps (`rest` used when `use_rest`).
+
+    Every product and solve is a loop of this module in a fixed order (no BLAS or
+    LAPACK call), so the result depends on the inputs only, not on the process's BLAS
+    build, threads or buffer alignment. damp0 > 0 keeps the normal matrix definite.
+    """
     prev = np.inf
     n_stall = 0
     pe = re = np.inf
-    eye = np.eye(6)
     it = 0
     for it in range(1, max_it + 1):
         err, Je, pe, re = _task(X_PJ, axes, X_JT, q, X_des)
@@ -276,21 +383,24 @@ def solve(
                     damp0, rest_steps,
                 )  # fmt: skip
             return q, pe, re, it
-        e2 = err @ err
+        e2 = 0.0
+        for k in range(6):
+            e2 += err[k] * err[k]
         n_stall = n_stall + 1 if e2 > 0.95 * prev else 0
         if n_stall >= max_stall:
             break
         prev = min(prev, e2)
-        damping = (damp0 + damp * e2) * eye
-        dq = Je.T @ np.linalg.solve(Je @ Je.T + damping, err)
+        damping = damp0 + damp * e2
+        L = _normal_factor(Je, damping)
+        dq = _normal_step(Je, L, err)
         if use_rest:
-            dq += _null_pull(Je, damping, q, rest, gain)
+            dq += _null_pull(Je, L, q, rest, gain)
         blocked = ((q <= lower) & (dq < 0.0)) | ((q >= upper) & (dq > 0.0))
         if blocked.any():
             for j in range(q.shape[0]):
                 if blocked[j]:
                     Je[:, j] = 0.0
-            dq = Je.T @ np.linalg.solve(Je @ Je.T + damping, err)
+            dq = _normal_step(Je, _normal_factor(Je, damping), err)
         step = np.abs(dq).max()
         if step > max_step:
             dq *= max_step / step
