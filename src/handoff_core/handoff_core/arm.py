@@ -8,16 +8,10 @@ IK is Levenberg-Marquardt on the SE(3) log error e = log(X_BT^-1 X_BG*) (the tip
 error in its own frame), damped with lambda = lambda0 + w |e|^2, steps clamped to the
 joint limits, restarted from random configurations within the limits until it converges
 to `position_tolerance` [m] and `rotation_tolerance` [rad] or the restarts run out.
-Each descent runs with Pinocchio's calls (the default and the reference) or compiled
-(`backend="numba"`, `ik_kernel`, for serial revolute chains: the same steps, 3-5x faster
-per query); the random starts are drawn here for both. The compiled descent is not the
-default yet: with it, an arm_motion_planner node and the test process computing the same
-Cartesian lift (tests/nodes/test_motion_port.py) differed by 1.1e-5 rad. Not in the
-descent, which is bit for bit the same in every process (`ik_kernel` calls no BLAS): the
-node's target, through a Pose message, is 1 ulp off, and the lift's segment count in
-`motion.approach.cartesian_path`, ceil(0.1 m / 5 mm), is 20 or 21 on that ulp. The
-Pinocchio descent lands on the same side there by chance (ulp changes of the target flip
-it as often); the default changes once the segment count tolerates them.
+Each descent runs compiled (the default: `ik_kernel`, for serial revolute chains, the
+same steps 3-5x faster per query and bit for bit the same in every process) or with
+Pinocchio's calls (`backend="pinocchio"`, the reference); the random starts are drawn
+here for both.
 
 A redundant arm (more joints than the pose's 6, the Panda's 7) resolves its redundancy
 toward a rest posture q_rest when one is given (`ik(..., rest=)`): the descent starts
@@ -71,7 +65,7 @@ class ArmModel:
     REST_STEPS = 50
 
     def __init__(
-        self, model: pin.Model, tip_frame: str, source: Path, backend: str = "pinocchio"
+        self, model: pin.Model, tip_frame: str, source: Path, backend: str = "numba"
     ) -> None:
         if backend not in IK_BACKENDS:
             raise RobotError(f"unknown IK backend {backend!r}; choose from {IK_BACKENDS}")
@@ -346,11 +340,11 @@ class ArmModel:
         return best
 
 
-def load_arm(urdf_path: str | Path, tip_frame: str, backend: str = "pinocchio") -> ArmModel:
+def load_arm(urdf_path: str | Path, tip_frame: str, backend: str = "numba") -> ArmModel:
     """Load a URDF with Pinocchio and keep only the joints between the root and `tip_frame`.
 
-    `backend`: the IK descent, Pinocchio's (the default, the reference) or compiled
-    (`ik_kernel`; both take the same steps, tests/core/test_ik_kernel.py).
+    `backend`: the IK descent, compiled (`ik_kernel`, the default) or Pinocchio's (the
+    reference; both take the same steps, tests/core/test_ik_kernel.py).
 
     Raises RobotError for a missing or malformed URDF, an unknown tip frame, or arm joints
     that are not single-coordinate (e.g. URDF `continuous`).

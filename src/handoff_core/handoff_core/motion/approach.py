@@ -75,7 +75,9 @@ def cartesian_path(
     X_1 = np.asarray(X_BG_goal, dtype=float)
     dist = float(np.linalg.norm(X_1[:3, 3] - X_0[:3, 3]))
     angle = float(np.linalg.norm(pin.log3(X_0[:3, :3].T @ X_1[:3, :3])))
-    n = max(1, int(np.ceil(max(dist / step, angle / rotation_step))))
+    # 1e-9 of a segment: a goal 1 ulp off (a Pose message's round trip) keeps the count,
+    # which a lift of exactly 20 steps would otherwise make 20 or 21
+    n = max(1, int(np.ceil(max(dist / step, angle / rotation_step) - 1e-9)))
     qs = [q_start]
     poses = [X_0]
     s_prev = 0.0
