@@ -7,9 +7,11 @@
 Exit status: 0 on success, 1 when planning found no grasp, 2 on bad input
 (unknown object, bad mesh, parameters out of range), with the reason on stderr.
 
-A command imports what it needs when it runs: `handoff --help` and `handoff plan --help`
-load neither the planners nor PyBullet, and the subcommands of other modules
-(`SUBCOMMANDS`) are registered only when they are the command given.
+A command imports what it needs when it runs. Building the parser imports argparse-level
+modules only (the option defaults come from `cli_defaults`), so `handoff --help` and
+`handoff <command> --help` load neither numpy nor the planners nor PyBullet; the
+subcommands of other modules (`SUBCOMMANDS`) are registered only when they are the
+command given, and their heavy imports happen in their command functions.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import time
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
+from handoff_core.cli_defaults import DEFAULT_SCENE, HANDER, RECEIVER, WEIGHTS
 from handoff_core.errors import HandoffError
 
 if TYPE_CHECKING:
@@ -36,7 +39,7 @@ SUBCOMMANDS = {
         "plan hander grasps and test one in PyBullet (grasp, lift, shake)",
     ),
     "execute": (
-        "handoff_core.execution.cli",
+        "handoff_core.execution_args",
         "plan and execute a whole handoff in PyBullet (thesis §1, steps 1-5)",
     ),
     "evaluate": (
@@ -56,15 +59,15 @@ SUBCOMMANDS = {
         "draw a plan's grasp pairs (two views) to a PNG",
     ),
 }
-"""Subcommand -> (module whose `register(subparsers)` adds its parser, one-line help)."""
+"""Subcommand -> (module whose `register(subparsers)` adds its parser, one-line help).
+
+Each module imports, at its top, only what its parser needs; its command function imports
+the rest when it runs."""
 
 
 def _add_plan_arguments(parser: argparse.ArgumentParser) -> None:
-    from handoff_core.heuristics import HeuristicWeights
-    from handoff_core.params import HanderParams, ReceiverParams
-    from handoff_core.scene import DEFAULT_SCENE
-
-    hander, receiver, weights = HanderParams(), ReceiverParams(), HeuristicWeights()
+    """The options of `plan` and `demo`; their defaults from `cli_defaults` (no numpy)."""
+    hander, receiver, weights = HANDER, RECEIVER, WEIGHTS
     parser.add_argument(
         "--object", help="known object id or STL/OBJ/PLY mesh path (default: the scene's object)"
     )

@@ -5,7 +5,8 @@
 Exit status: 0 when the object is still in the hand after the lift and the shake, 1 when
 the trial failed (the reason is printed), 2 on bad input (unknown object, parameters out
 of range), with the reason on stderr. `register(subparsers)` adds the subcommand to the
-`handoff` parser; `cmd_trial(args)` runs it.
+`handoff` parser (importing argparse-level modules only: the defaults come from
+`cli_defaults`); `cmd_trial(args)` runs it, importing the planner and PyBullet then.
 """
 
 from __future__ import annotations
@@ -13,17 +14,21 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import TYPE_CHECKING
 
+from handoff_core.cli_defaults import DEFAULT_SCENE, HANDER, SIM, TRIAL
 from handoff_core.errors import HandoffError
-from handoff_core.hander_planner import HanderParams
-from handoff_core.scene import DEFAULT_SCENE
-from handoff_core.sim.trial import TrialParams, TrialResult, run_trial
-from handoff_core.sim.world import SimParams
+
+if TYPE_CHECKING:
+    from types import SimpleNamespace
+
+    from handoff_core.sim.trial import TrialParams, TrialResult
+    from handoff_core.sim.world import SimParams
 
 
 def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add `trial` to the `handoff` subcommands; returns its parser."""
-    defaults, sim = TrialParams(), SimParams()
+    defaults, sim = TRIAL, SIM
     p = subparsers.add_parser(
         "trial", help="plan hander grasps and test one in PyBullet (grasp, lift, shake)"
     )
@@ -31,7 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--rank", type=int, default=defaults.rank, help="rank of the grasp to try")
     p.add_argument("--seed", type=int, default=defaults.seed, help="planner seed")
     p.add_argument(
-        "--n-hander", type=int, default=HanderParams().n_iterations, help="annealing iterations n_h"
+        "--n-hander", type=int, default=HANDER.n_iterations, help="annealing iterations n_h"
     )
     p.add_argument("--scene", default=DEFAULT_SCENE, help="scene file (config-relative)")
     p.add_argument("--arm", default=defaults.arm, help="scene arm of the hander")
@@ -42,8 +47,9 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return p
 
 
-def add_sim_arguments(p: argparse.ArgumentParser, sim: SimParams) -> None:
-    """The simulator options every PyBullet command takes: finger force, density, GUI."""
+def add_sim_arguments(p: argparse.ArgumentParser, sim: SimParams | SimpleNamespace) -> None:
+    """The simulator options every PyBullet command takes: finger force, density, GUI
+    (defaults from `sim`: a SimParams, or `cli_defaults.SIM`)."""
     p.add_argument(
         "--finger-force",
         type=float,
@@ -56,6 +62,9 @@ def add_sim_arguments(p: argparse.ArgumentParser, sim: SimParams) -> None:
 
 def trial_params(args: argparse.Namespace) -> TrialParams:
     """TrialParams of the parsed arguments (validated by the trial)."""
+    from handoff_core.sim.trial import TrialParams
+    from handoff_core.sim.world import SimParams
+
     return TrialParams(
         rank=args.rank,
         seed=args.seed,
@@ -98,6 +107,8 @@ def format_result(r: TrialResult) -> str:
 
 def cmd_trial(args: argparse.Namespace) -> int:
     """Run the trial; 0 success, 1 failed trial, 2 bad input."""
+    from handoff_core.sim.trial import run_trial
+
     try:
         result = run_trial(args.object, trial_params(args))
     except HandoffError as exc:

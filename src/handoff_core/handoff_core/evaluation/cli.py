@@ -10,7 +10,8 @@ DIR/report.md and its figures (`report.write_report`; with `--docs`, the report 
 DOCS/evaluation.md and the figures to DOCS/figures/). Progress bar on stderr; one line
 per finished trial with --verbose; with --json stdout is exactly one JSON object (the
 summary). Exit status 0 when every trial ran (a failed handoff is a result), 1 when a
-trial ended in a harness error, 2 on bad input.
+trial ended in a harness error, 2 on bad input. Building the parser imports argparse-level
+modules only (the defaults come from `cli_defaults`); `cmd_evaluate` imports the rest.
 """
 
 from __future__ import annotations
@@ -19,27 +20,22 @@ import argparse
 import json
 import sys
 
+from handoff_core.cli_defaults import DEFAULT_SCENE, EXECUTION, KNOWN_OBJECT_IDS, METHOD_NAMES
 from handoff_core.errors import HandoffError
-from handoff_core.evaluation.methods import METHODS, method
-from handoff_core.evaluation.spec import EvaluationError, parse_ints, parse_list, protocol
-from handoff_core.execution.cli import stdout_to_stderr
-from handoff_core.execution.params import ExecutionParams
-from handoff_core.objects import KNOWN_OBJECT_IDS
-from handoff_core.scene import DEFAULT_SCENE
 
 DEFAULT_OUT = "evaluation"
 
 
 def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add `evaluate` to the `handoff` subcommands; returns its parser."""
-    d = ExecutionParams()
+    d = EXECUTION
     p = subparsers.add_parser(
         "evaluate", help="execute every rank, seed, object and method; the Chapter 5 report"
     )
     p.add_argument("--objects", default=",".join(KNOWN_OBJECT_IDS), help="ids or mesh paths")
     p.add_argument("--seeds", default="1,2,3", help="planner seeds, e.g. 1,2,3 or 1-3")
     p.add_argument("--ranks", default=f"1-{d.k_hander}", help="hander ranks executed, e.g. 1-6")
-    p.add_argument("--methods", default="thesis,baseline", help=f"of {', '.join(METHODS)}")
+    p.add_argument("--methods", default="thesis,baseline", help=f"of {', '.join(METHOD_NAMES)}")
     p.add_argument("--scene", default=d.scene, help=f"scene file (default {DEFAULT_SCENE})")
     p.add_argument("--workers", type=int, default=2, help="local worker processes")
     p.add_argument("--cluster", help="address of a Dask distributed scheduler to run on")
@@ -59,6 +55,9 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 def specs_from(args: argparse.Namespace) -> list:
     """The trials the arguments ask for; EvaluationError (or HandoffError) on bad input."""
+    from handoff_core.evaluation.methods import method
+    from handoff_core.evaluation.spec import EvaluationError, parse_ints, parse_list, protocol
+    from handoff_core.execution.params import ExecutionParams
     from handoff_core.objects import load_object
     from handoff_core.scene import load_scene
 
@@ -108,7 +107,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from handoff_core.evaluation import runner
+    from handoff_core.evaluation.spec import EvaluationError
     from handoff_core.evaluation.store import ResultStore
+    from handoff_core.execution.cli import stdout_to_stderr
 
     try:
         specs = specs_from(args)

@@ -15,7 +15,10 @@ n = n-fixed (Fig 5.3). Then, unless --no-report, the evaluation report is rewrit
 if any, and the planning section). A subcommand of its own, not an option of `handoff
 evaluate`: it executes nothing, takes none of its methods, ranks or workers, and its
 timed plans must run alone, not beside a pool of trials. Exit status 0 when done, 2 on
-bad input; with --json stdout is exactly one JSON object (the summary).
+bad input; with --json stdout is exactly one JSON object (the summary). Building the
+parser imports argparse-level modules only (the defaults come from `cli_defaults`, whose
+`PLANNING_FIGURES` repeats the constants of `planning_figures`); the commands import the
+rest.
 """
 
 from __future__ import annotations
@@ -23,12 +26,13 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import TYPE_CHECKING
 
+from handoff_core.cli_defaults import DEFAULT_SCENE, KNOWN_OBJECT_IDS, PLANNING_FIGURES
 from handoff_core.errors import HandoffError
-from handoff_core.evaluation import planning_figures as pf
-from handoff_core.evaluation.spec import parse_ints, parse_list
-from handoff_core.objects import KNOWN_OBJECT_IDS
-from handoff_core.scene import DEFAULT_SCENE
+
+if TYPE_CHECKING:
+    from handoff_core.evaluation.planning_figures import Spec
 
 
 def _ints(values) -> str:
@@ -37,6 +41,7 @@ def _ints(values) -> str:
 
 def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add `evaluate-planning` to the `handoff` subcommands; returns its parser."""
+    d = PLANNING_FIGURES
     p = subparsers.add_parser(
         "evaluate-planning",
         help="Figs 5.1-5.3: annealing cost against iterations, plan time against n and K",
@@ -46,14 +51,14 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument(
         "--trace-iterations",
         type=int,
-        default=pf.DEFAULT_TRACE_ITERATIONS,
+        default=d.DEFAULT_TRACE_ITERATIONS,
         help="n_h of each Fig 5.1 run",
     )
-    p.add_argument("--trace-step", type=int, default=pf.TRACE_STEP, help="iterations per point")
-    p.add_argument("--n-grid", default=_ints(pf.DEFAULT_N_GRID), help="Fig 5.2's n = n_h = n_r")
-    p.add_argument("--k-fixed", type=int, default=pf.DEFAULT_K_FIXED, help="Fig 5.2's K")
+    p.add_argument("--trace-step", type=int, default=d.TRACE_STEP, help="iterations per point")
+    p.add_argument("--n-grid", default=_ints(d.DEFAULT_N_GRID), help="Fig 5.2's n = n_h = n_r")
+    p.add_argument("--k-fixed", type=int, default=d.DEFAULT_K_FIXED, help="Fig 5.2's K")
     p.add_argument("--k-grid", default="1-6", help="Fig 5.3's K = K_h = K_r")
-    p.add_argument("--n-fixed", type=int, default=pf.DEFAULT_N_FIXED, help="Fig 5.3's n")
+    p.add_argument("--n-fixed", type=int, default=d.DEFAULT_N_FIXED, help="Fig 5.3's n")
     p.add_argument("--timing-object", default="cube", help="object of the timed plans")
     p.add_argument("--timing-seeds", default="1", help="seeds of the timed plans (median)")
     p.add_argument("--scene", default=DEFAULT_SCENE, help="scene file")
@@ -68,8 +73,10 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return p
 
 
-def specs_from(args: argparse.Namespace) -> list[pf.Spec]:
+def specs_from(args: argparse.Namespace) -> list[Spec]:
     """The measurements the arguments ask for; HandoffError on bad input."""
+    from handoff_core.evaluation import planning_figures as pf
+    from handoff_core.evaluation.spec import parse_ints, parse_list
     from handoff_core.objects import load_object
     from handoff_core.params import HanderParams, ReceiverParams
     from handoff_core.scene import load_scene
@@ -117,6 +124,7 @@ def cmd_evaluate_planning(args: argparse.Namespace) -> int:
     """Measure, then write the report; 0 done, 2 bad input."""
     from tqdm import tqdm
 
+    from handoff_core.evaluation import planning_figures as pf
     from handoff_core.execution.cli import stdout_to_stderr
 
     try:

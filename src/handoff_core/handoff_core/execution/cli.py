@@ -16,7 +16,9 @@ With `--json` stdout is exactly one JSON object (`HandoffResult.to_dict()` and
 `object_mesh`): what PyBullet's C library prints on file
 descriptor 1 while connecting is moved to stderr (`stdout_to_stderr`). Exit status 0 when
 the handoff succeeded, 1 when it failed (the failure code and its reason are printed),
-2 on bad input. `register(subparsers)` adds the subcommand to the `handoff` parser.
+2 on bad input. `register(subparsers)` adds the subcommand to the `handoff` parser (it
+lives in `handoff_core.execution_args`, which `handoff execute --help` imports instead of
+this module and the executive).
 """
 
 from __future__ import annotations
@@ -33,11 +35,11 @@ from handoff_core.errors import HandoffError
 from handoff_core.execution.executive import HandoffExecutive
 from handoff_core.execution.params import ExecutionParams
 from handoff_core.execution.records import HandoffResult
+from handoff_core.execution_args import register as register
 from handoff_core.gripper import reaches_of
 from handoff_core.objects import GraspObject, check_reach, load_object
-from handoff_core.scene import DEFAULT_SCENE, load_scene
+from handoff_core.scene import load_scene
 from handoff_core.sim.world import SimParams
-from handoff_core.trial_cli import add_sim_arguments
 
 
 @contextlib.contextmanager
@@ -52,49 +54,6 @@ def stdout_to_stderr() -> Iterator[None]:
         sys.stdout.flush()
         os.dup2(saved, 1)
         os.close(saved)
-
-
-def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    """Add `execute` to the `handoff` subcommands; returns its parser."""
-    d, sim = ExecutionParams(), SimParams()
-    p = subparsers.add_parser(
-        "execute", help="plan and execute a whole handoff in PyBullet (thesis §1, steps 1-5)"
-    )
-    p.add_argument("--object", required=True, help="known object id or STL/OBJ/PLY mesh path")
-    p.add_argument(
-        "--mesh-scale", type=float, default=1.0, help="metres per mesh unit (0.001: millimetres)"
-    )
-    p.add_argument("--seed", type=int, default=d.seed, help="planner seed")
-    p.add_argument("--scene", default=d.scene, help=f"scene file (default {DEFAULT_SCENE})")
-    p.add_argument("--rank", type=int, default=d.rank, help="first hander rank tried")
-    p.add_argument("--n-hander", type=int, default=d.n_hander, help="n_h")
-    p.add_argument("--k-hander", type=int, default=d.k_hander, help="K_h")
-    p.add_argument("--n-receiver", type=int, default=d.n_receiver, help="n_r")
-    p.add_argument("--k-receiver", type=int, default=d.k_receiver, help="K_r")
-    p.add_argument("--workers", type=int, default=d.workers, help="receiver processes")
-    p.add_argument(
-        "--plan-receivers",
-        action="store_true",
-        help="try the plan's receiver grasps instead of searching them again for the "
-        "hander grasp as it is held",
-    )
-    p.add_argument(
-        "--replan",
-        choices=("on", "off"),
-        help="on: re-plan the receivers on the held object, warm-started, with the "
-        "receiver's IK in the search; off: the plan's receivers (default: a cold re-plan)",
-    )
-    p.add_argument(
-        "--placement",
-        choices=("optimize", "fixed"),
-        default=d.placement,
-        help=f"choose the handoff pose for the receiver, or the scene's (default {d.placement})",
-    )
-    add_sim_arguments(p, sim)
-    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
-    p.set_defaults(func=cmd_execute)
-    return p
 
 
 def execution_params(args: argparse.Namespace) -> ExecutionParams:

@@ -1,0 +1,76 @@
+"""The option defaults of the `handoff` parsers, importable without numpy (issue 14).
+
+Building a parser (`handoff --help`, `handoff plan --help`, ...) imports only this module
+and argparse: the dataclasses the defaults come from (`HanderParams`, `ExecutionParams`,
+`SimParams`, ...) import numpy, trimesh or PyBullet, so the values the parsers show are
+repeated here, one namespace per dataclass with its field names. The command functions
+build the real dataclasses from the parsed options. `tests/core/test_cli_startup.py`
+checks that every value here equals the default of its source, so a changed default
+fails that test until it is changed here too.
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+DEFAULT_SCENE = "scenes/handoff.yaml"
+"""`handoff_core.scene.DEFAULT_SCENE` (config-relative)."""
+
+KNOWN_OBJECT_IDS = (
+    "small_box",
+    "large_box",
+    "small_cylinder",
+    "large_cylinder",
+    "cube",
+    "sphere",
+)
+"""`handoff_core.objects.KNOWN_OBJECT_IDS`, in its order."""
+
+METHOD_NAMES = (
+    "thesis",
+    "baseline",
+    "no-receiver-ranking",
+    "no-hull-penalty",
+    "no-pair-heuristics",
+)
+"""The keys of `handoff_core.evaluation.methods.METHODS`, in its order."""
+
+HANDER = SimpleNamespace(n_iterations=70_000, k=6, n_chains=32, seed=0, handoff_ik=True)
+"""Defaults of `handoff_core.params.HanderParams` (n_h, K_h, chains, seed, IK at the
+handoff pose)."""
+
+RECEIVER = SimpleNamespace(n_iterations=70_000, k=6)
+"""Defaults of `handoff_core.params.ReceiverParams` (n_r, K_r)."""
+
+WEIGHTS = SimpleNamespace(k_d=100.0, k_a=1.0, k_c=15.0, k_o=1.0)
+"""Defaults of `handoff_core.heuristics.HeuristicWeights`, the eq 3.1 weights the CLI
+sets ([1/m], [1/rad], [1/m], [1/rad])."""
+
+SIM = SimpleNamespace(density=500.0, mu_table=0.5)
+"""Defaults of `handoff_core.sim.world.SimParams` (object density [kg/m^3], table-object
+friction [-])."""
+
+TRIAL = SimpleNamespace(rank=1, seed=0, arm="hander")
+"""Defaults of `handoff_core.sim.trial.TrialParams`."""
+
+EXECUTION = SimpleNamespace(
+    seed=0,
+    n_hander=HANDER.n_iterations,
+    k_hander=HANDER.k,
+    n_receiver=RECEIVER.n_iterations,
+    k_receiver=RECEIVER.k,
+    workers=2,
+    rank=1,
+    placement="fixed",
+    scene=DEFAULT_SCENE,
+)
+"""Defaults of `handoff_core.execution.params.ExecutionParams`."""
+
+PLANNING_FIGURES = SimpleNamespace(
+    DEFAULT_TRACE_ITERATIONS=140_000,
+    TRACE_STEP=500,
+    DEFAULT_N_GRID=(10_000, 20_000, 30_000, 40_000, 50_000, 60_000, 70_000),
+    DEFAULT_K_FIXED=3,
+    DEFAULT_N_FIXED=20_000,
+)
+"""Constants of `handoff_core.evaluation.planning_figures` (thesis Figs 5.1-5.3), by name."""
