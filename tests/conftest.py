@@ -14,9 +14,38 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 
+
+def claim_domain_id(first: int = 20, last: int = 99) -> tuple[int, object]:
+    """A ROS domain id no other test session on this machine holds, and its lock.
+
+    Each session holds an exclusive lock on a file per id (released when the process
+    ends, even by SIGKILL) for as long as it runs, so concurrent sessions (two
+    checkouts, a soak beside `make test`) never share a domain; ids are tried from a
+    PID-seeded start so sessions rarely contend for the same file.
+    """
+    import fcntl
+    import tempfile
+
+    ids = list(range(first, last + 1))
+    start = random.Random(os.getpid()).randrange(len(ids))
+    for domain in ids[start:] + ids[:start]:
+        path = Path(tempfile.gettempdir()) / f"handoff-tests-ros-domain-{domain}.lock"
+        lock = open(path, "w")  # noqa: SIM115 (held open for the whole session)
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            lock.close()
+            continue
+        return domain, lock
+    raise RuntimeError(f"every ROS domain id {first}-{last} is held by another test session")
+
+
 # One ROS domain per test session, localhost only, so parallel runs and other
-# sessions on the machine never see each other. Set before rclpy is imported.
-os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randint(20, 99)))
+# sessions on the machine never see each other. Set before rclpy is imported; an id
+# given in the environment is used as it is.
+if "ROS_DOMAIN_ID" not in os.environ:
+    _DOMAIN, _DOMAIN_LOCK = claim_domain_id()
+    os.environ["ROS_DOMAIN_ID"] = str(_DOMAIN)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 
