@@ -17,3 +17,4 @@
     k_ag: 1.0
     gws_mu: 0.5
     gws_cone_edges: 8
+    min_rim_margin: 0.0        # [m]; e.g. 0.005: refuse receivers with a pad on an edge

@@ -145,6 +145,8 @@ SEARCH_DESCRIPTIONS = {
     "ik_check_interval": "Iterations between IK checks (§3.2.2).",
     "gws_mu": "Coulomb friction coefficient of the GWS cones.",
     "gws_cone_edges": "Edges approximating each friction cone.",
+    "min_rim_margin": "Receiving grasps whose pads lie closer than this to an edge of the "
+    "object's faces are refused [m] (rim margin, handoff_core.contact_margin); 0: none.",
 }
 """Description of each core search tunable a node declares ({n}, {k}: the role's symbols)."""
 ROLE_SYMBOLS = {"hander": ("n_h", "K_h"), "receiver": ("n_r", "K_r")}

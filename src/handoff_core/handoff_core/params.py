@@ -57,6 +57,7 @@ RANGES: dict[str, Range] = {
     "dense_spacing": Range(1e-4, 0.05),  # [m]
     "penetration_tolerance": Range(0.0, 0.05),  # [m]
     "handoff_retreat": Range(0.0, 0.5),  # [m], the hander's retreat at the handoff pose
+    "min_rim_margin": Range(0.0, 0.01),  # [m], up to the largest disc measured (contact_margin)
 }
 """Inclusive range of every numeric tunable (core names)."""
 
@@ -199,6 +200,12 @@ class ReceiverParams(SearchParams):
       closing (False: the receiver is planned on the object alone, as Ciocarlie et al.'s
       planner would, the baseline of the evaluation; the executive still checks the
       motion and the sweeps against the hander).
+    - `min_rim_margin` [m] in [0, 0.01]: a closed grasp whose rim margin
+      (`contact_margin.rim_margin`: the radius of the largest disc around each touching
+      pad contact that stays on the face it presses on) is below it is rejected before
+      its GWS, and the next pre-grasp by cost is closed (0: no grasp is refused). A pad
+      on an edge slides off it as the object moves in the hander's compliant fingers
+      while the receiver closes.
     """
 
     pool: int = 24
@@ -210,6 +217,7 @@ class ReceiverParams(SearchParams):
     penetration_tolerance: float = 0.001
     hull_penalized: bool = True
     avoid_hander: bool = True
+    min_rim_margin: float = 0.0
 
     def validate(self) -> None:
         """`SearchParams.validate`, and the switches booleans."""

@@ -14,8 +14,13 @@ For one hander grasp (its palm pose X_OGh and closed finger joints, §3.3):
 2. The best distinct pre-grasps, in cost order, have their fingers closed
    (§3.2.3) against the object and the hander gripper together (contacts are
    taken on the object only), are scored by the GWS and checked with dense samples
-   against the hander gripper (COLLISION_WITH_HANDER), then for force closure
-   (NO_FORCE_CLOSURE), until K_r are accepted (`grasp_search.close_and_score`).
+   against the hander gripper (COLLISION_WITH_HANDER), then, with
+   `ReceiverParams.min_rim_margin` > 0, for pads clear of the object's edges
+   (`RimMarginCheck`: a grasp whose rim margin, `contact_margin.rim_margin`, is below
+   it is rejected, NO_FORCE_CLOSURE with the margin in its text, and counted in the
+   stats as `rim_margin_rejected`), then for force closure (NO_FORCE_CLOSURE), until
+   K_r are accepted (`grasp_search.close_and_score`) or the pool of pre-grasps is used
+   up.
 3. Each accepted receiving grasp gets the convex-hull test of §3.3.2 and its
    pair quality q_r,i (`quality.receiver_pair_quality`); pairs are ranked by
    it and Q_r is the mean of the top K_r (eq 3.9, `ranking`).
@@ -51,6 +56,7 @@ import numpy as np
 from handoff_core.annealing import AnnealResult, Schedule
 from handoff_core.arm import ArmModel
 from handoff_core.closing import ClosingParams, dense_link_samples
+from handoff_core.contact_margin import rim_margin
 from handoff_core.cost_models import ReceiverCostModel
 from handoff_core.errors import PlanningError
 from handoff_core.grasp_search import (
@@ -81,6 +87,37 @@ from handoff_core.transforms import invert_pose, transform_points
 WARM_SCHEDULE = Schedule(t0_generate=0.1)
 """Temperatures of a warm-started search: generation steps start at a tenth of the box
 (median 1 cm of standoff, 18 deg of roll), so seeded chains refine their start."""
+
+
+@dataclass
+class RimMarginCheck:
+    """A `grasp_search.Check` refusing closed grasps whose pads sit near an edge.
+
+    A grasp whose rim margin (`contact_margin.rim_margin` of `gripper` on `obj`'s mesh:
+    the radius [m] of the largest disc around each touching pad contact that stays on its
+    face, 0 when a pad is on an edge or none touches) is below `min_margin` [m] is
+    rejected with NO_FORCE_CLOSURE (its closure does not survive the object's
+    displacement in the hander's hand while the receiver closes) and a text giving the
+    margin; `rejected` counts them. From the gripper description alone (its virtual
+    contacts), for any gripper.
+    """
+
+    obj: GraspObject
+    gripper: GripperModel
+    min_margin: float
+    rejected: int = 0
+
+    def __call__(self, _i: int, grasp: GraspResult, _depth: float) -> Rejection | None:
+        margin = rim_margin(self.obj.mesh, self.gripper, grasp.X_OG, grasp.q_fingers)
+        if margin >= self.min_margin:
+            return None
+        self.rejected += 1
+        return Rejection(
+            RejectionCode.NO_FORCE_CLOSURE,
+            f"pads near an edge of {self.obj.name}: rim margin {1e3 * margin:.0f} mm below "
+            f"min_rim_margin {1e3 * self.min_margin:.1f} mm (a pad slides off its face as the "
+            "object moves in the hander's hand)",
+        )
 
 
 @dataclass(frozen=True)
@@ -323,7 +360,8 @@ class ReceiverPlanner:
                 ),
             )
         t_close = time.perf_counter()
-        scored = self.close_and_score(obj, hander, space, result, params, ik)
+        rim = RimMarginCheck(obj, self.gripper, params.min_rim_margin)
+        scored = self.close_and_score(obj, hander, space, result, params, ik, rim)
         timing["closing_and_gws"] = time.perf_counter() - t_close
 
         t_hull = time.perf_counter()
@@ -348,6 +386,7 @@ class ReceiverPlanner:
                 "warm_seeds": min(len(warm_start), params.n_chains),
                 "ik_checks": int(result.n_checks),
                 "avoid_list": int(result.avoid_list.shape[0]),
+                "rim_margin_rejected": rim.rejected,
             },
         )
 
@@ -374,6 +413,7 @@ class ReceiverPlanner:
         pre_grasps,
         params: ReceiverParams,
         ik: ReceiverIK | None = None,
+        rim: RimMarginCheck | None = None,
     ) -> ScoredGrasps:
         """Close, score and check pre-grasps (states of `space`, costs) until K_r are accepted.
 
@@ -382,8 +422,12 @@ class ReceiverPlanner:
         (object only); the dense check against the hander gripper comes after
         closing, so it covers the retreat too. `ik`: each candidate gets the receiver
         arm's joints at its (backed-out) palm pose (the annealer's solution when it did not
-        move, memoized); one without any is rejected, NO_IK.
+        move, memoized); one without any is rejected, NO_IK. `rim`: the rim-margin check,
+        last before the GWS (default: from `params.min_rim_margin`; none when it is 0).
         """
+        if rim is None:
+            rim = RimMarginCheck(obj, self.gripper, params.min_rim_margin)
+        rim_checks = [rim] if rim.min_margin > 0.0 else []
         reach: dict = {}
         ik_checks: list = []
         if ik is not None:
@@ -416,7 +460,7 @@ class ReceiverPlanner:
                 space,
                 params.k,
                 params.gws,
-                checks=ik_checks,
+                checks=[*ik_checks, *rim_checks],
                 **reach,
             )
         return close_and_score(
@@ -427,6 +471,6 @@ class ReceiverPlanner:
             params.k,
             params.gws,
             body=ObjectWithObstacle(obj, hander),
-            checks=[*ik_checks, clear_of_hander],
+            checks=[*ik_checks, clear_of_hander, *rim_checks],
             **reach,
         )

@@ -88,7 +88,12 @@ def plan_group(spec: TrialSpec) -> PlannedGroup:
         ReceiverPlanner.from_scene(scene, RECEIVER),
         obj,
         invert_pose(scene.arm(HANDER).X_WB) @ X_WO,
-        m.hander_params(n_iterations=spec.n_hander, k=spec.k_hander, seed=spec.seed),
+        m.hander_params(
+            n_iterations=spec.n_hander,
+            k=spec.k_hander,
+            seed=spec.seed,
+            handoff_retreat=params.retreat_distance,  # the executive's retreat after release
+        ),
         m.receiver_params(
             n_iterations=spec.n_receiver,
             k=spec.k_receiver,

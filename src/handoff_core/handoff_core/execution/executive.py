@@ -143,7 +143,11 @@ class PhaseFailedError(Exception):
 def plan_for_pose(
     scene: Scene, obj: GraspObject, X_WO: np.ndarray, params: ExecutionParams
 ) -> HandoffPlan:
-    """Algorithm 1 (hander grasps ranked by Q_p with their receivers) for obj at X_WO."""
+    """Algorithm 1 (hander grasps ranked by Q_p with their receivers) for obj at X_WO.
+
+    The hander's IK at the handoff pose is checked with the palm backed off by the
+    executive's own retreat (`handoff_retreat` = `retreat_distance`); the receivers are
+    planned with `receiver_overrides`, as the searches on the held object are."""
     hander = HanderPlanner.from_scene(scene, HANDER)
     receiver = ReceiverPlanner.from_scene(scene, RECEIVER)
     return plan_handoff(
@@ -151,12 +155,18 @@ def plan_for_pose(
         receiver,
         obj,
         invert_pose(scene.arm(HANDER).X_WB) @ X_WO,
-        HanderParams(n_iterations=params.n_hander, k=params.k_hander, seed=params.seed),
+        HanderParams(
+            n_iterations=params.n_hander,
+            k=params.k_hander,
+            seed=params.seed,
+            handoff_retreat=params.retreat_distance,
+        ),
         ReceiverParams(
             n_iterations=params.n_receiver,
             k=params.k_receiver,
             seed=params.seed,
             target_angle=scene.target_angle(),
+            **params.receiver_overrides,
         ),
         None,
         params.workers,
