@@ -12,6 +12,7 @@ from scipy.spatial import ConvexHull
 
 from handoff_core.errors import GripperError
 from handoff_core.gripper import load_gripper
+from handoff_core.paths import config_path
 from handoff_core.transforms import rpy_to_matrix
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -327,3 +328,15 @@ def test_signed_distance_agrees_with_coal_outside_and_shapes_build_coal_geometry
         assert d == pytest.approx(ref, abs=1e-8)
         checked += 1
     assert checked > 50
+
+
+def test_more_open_follows_each_grippers_opening_sense(g):
+    """The KG-3 opens towards -q (open at 0), the Franka hand towards +q (0.04 m): the
+    more open of two postures is the minimum for the one and the maximum for the other."""
+    q_a = np.array([0.2, 0.9, 0.0, 1.5, 0.7, 0.1])
+    q_b = np.array([0.5, 0.3, 0.4, 1.5, 0.2, 0.0])
+    np.testing.assert_array_equal(g.more_open(q_a, q_b), np.minimum(q_a, q_b))
+    hand = load_gripper(config_path("grippers/panda_hand.yaml"))
+    closed, half = np.array([0.0, 0.01]), np.array([0.02, 0.005])
+    np.testing.assert_array_equal(hand.more_open(closed, half), [0.02, 0.01])
+    np.testing.assert_array_equal(hand.more_open(closed, hand.q_open), hand.q_open)

@@ -387,3 +387,24 @@ def test_the_panda_hand_from_the_pybullet_urdf_plans_and_closes_until_it_stalls(
         assert {arm.link_index["panda_leftfinger"], arm.link_index["panda_rightfinger"]} <= touching
     finally:
         client.disconnect()
+
+
+def test_a_parallel_jaw_approaches_open_unless_its_description_says_not(tmp_path):
+    """`closing.approach_open`: true by default for a parallel jaw (the Franka hand), false
+    for the KG-3's under-actuated fingers, and a non-boolean value is refused."""
+    assert load_gripper(config_path("grippers/panda_hand.yaml")).approach_open
+    assert not load_gripper(config_path("grippers/kg3.yaml")).approach_open
+    text = config_path("grippers/panda_hand.yaml").read_text()
+    for value, expected in (("false", False), ("3", None)):
+        path = tmp_path / f"hand_{value}.yaml"
+        path.write_text(
+            text.replace(
+                "closing: {kind: parallel_jaw, step: 0.002}",
+                f"closing: {{kind: parallel_jaw, step: 0.002, approach_open: {value}}}",
+            )
+        )
+        if expected is None:
+            with pytest.raises(GripperError, match=r"closing\.approach_open"):
+                load_gripper(path)
+        else:
+            assert load_gripper(path).approach_open is expected

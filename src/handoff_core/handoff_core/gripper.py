@@ -81,6 +81,24 @@ class GripperModel(GripperDescription):
         a, b = self.opposition_pairs[:, 0], self.opposition_pairs[:, 1]
         return float(np.linalg.norm(p[a] - p[b], axis=1).max())
 
+    def more_open(self, q_a: np.ndarray, q_b: np.ndarray) -> np.ndarray:
+        """Per finger joint, the more open of two postures [rad or m].
+
+        A joint opens towards the limit its q_open lies nearer: the KG-3's towards its
+        lower limit (-q, open at 0), the Franka hand's towards its upper one (+q, open
+        at 0.04 m); there the more open is the minimum or the maximum. A joint whose
+        q_open is mid-range takes the value nearer q_open. "No joint closes further"
+        is taken this way, never as a bare minimum.
+        """
+        q_a, q_b = np.asarray(q_a, dtype=float), np.asarray(q_b, dtype=float)
+        sense = np.sign(self.q_open - 0.5 * (self.joint_lower + self.joint_upper))
+        nearer_a = np.abs(q_a - self.q_open) <= np.abs(q_b - self.q_open)
+        return np.where(
+            sense < 0,
+            np.minimum(q_a, q_b),
+            np.where(sense > 0, np.maximum(q_a, q_b), np.where(nearer_a, q_a, q_b)),
+        )
+
     def joint_positions(self, amplitudes: np.ndarray) -> np.ndarray:
         """Eigengrasp amplitudes `(N, ne)` or `(ne,)` in [0, 1] to joint positions [rad] (§3.5).
 

@@ -130,7 +130,11 @@ class GripperDescription:
     - `patch_contacts`: a link touching the object over an area (a parallel jaw's flat
       pad on a flat face) gives the corners of that patch as contacts instead of one
       point (`closing.FingerCloser.contacts`), as two point contacts alone can never
-      be in force closure.
+      be in force closure;
+    - `approach_open`: the hand approaches a receiving grasp fully open (q_open) and
+      closes only there, instead of in the grasp's pre-shape (a parallel jaw: its
+      pre-shape, the search's amplitudes, can clear the held object by a millimetre,
+      which the object's sway in the hander's fingers takes up).
     """
 
     name: str
@@ -156,6 +160,7 @@ class GripperDescription:
     grip_force: float
     payload: float
     patch_contacts: bool = False
+    approach_open: bool = False
 
 
 def read_gripper_description(path: str | Path) -> GripperDescription:

@@ -54,6 +54,8 @@ Closing (`gripper_description.Underactuation`):
   fingers.
 `closing.patch_contacts` (default true for `parallel_jaw`): a pad touching over an area
 gives its patch's corners as contacts (`GripperDescription.patch_contacts`).
+`closing.approach_open` (default true for `parallel_jaw`): the hand approaches a receiving
+grasp fully open (`GripperDescription.approach_open`).
 Each finger closes in the direction its proximal joint moves in the eigengrasps.
 """
 
@@ -322,17 +324,16 @@ class _UrdfParser(_Parser):
             opposition_pairs=pairs,
             underactuation=self.closing(doc, joint_names, tree["joints"], postures),
             **self.physical(doc),
-            patch_contacts=self.patches(doc),
+            patch_contacts=self.jaw_flag(doc, "patch_contacts"),
+            approach_open=self.jaw_flag(doc, "approach_open"),
         )
 
-    def patches(self, doc: dict) -> bool:
-        """`closing.patch_contacts` (default: true for a parallel jaw)."""
+    def jaw_flag(self, doc: dict, key: str) -> bool:
+        """`closing.<key>`, true or false (default: true for a parallel jaw)."""
         c = self.get(doc, "closing", "")
-        value = self.get(
-            c, "patch_contacts", "closing", self.get(c, "kind", "closing") == "parallel_jaw"
-        )
+        value = self.get(c, key, "closing", self.get(c, "kind", "closing") == "parallel_jaw")
         if not isinstance(value, bool):
-            raise self.fail("closing.patch_contacts", f"must be true or false, got {value!r}")
+            raise self.fail(f"closing.{key}", f"must be true or false, got {value!r}")
         return value
 
     # ------------------------------------------------------------------ the tree

@@ -146,14 +146,15 @@ class GraspChecks:
         receiver has an IK solution q for its palm with the object (held at hand.X_GO)
         at the pose raised by h + `release_clearance`, and its hand is free of the table
         and the hander at home while the fingers open from hand.q_fingers to
-        min(hand.q_fingers, q_release) (no joint closes further), is the release. None
+        the more open of hand.q_fingers and q_release per joint
+        (`GripperModel.more_open`: no joint closes further), is the release. None
         when no height up to the highest allows it (the fingers are under the object).
         targets: the final poses to consider (default: all the equivalent ones).
         """
         p = self.params
         kin = self.motion.arm(self.receiver).kinematics
         q0 = np.asarray(hand.q_fingers, dtype=float)
-        q1 = np.minimum(q0, q_release)
+        q1 = self.hands.grippers[self.receiver].more_open(q0, q_release)
         world = self.motion.home_world()
         checkers = [
             self.hands.with_hands({self.receiver: replace(hand, q_fingers=q)}).checker(

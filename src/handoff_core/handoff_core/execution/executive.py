@@ -714,7 +714,14 @@ class HandoffExecutive:
         self._check_cancel()
         p = self.params
         g = pair.receiver
-        q_pre = self.hands.grippers[RECEIVER].joint_positions(g.amplitudes)
+        gripper = self.hands.grippers[RECEIVER]
+        # the approach posture: the grasp's pre-shape, or fully open for a hand whose
+        # description says so (`GripperDescription.approach_open`, a parallel jaw)
+        q_pre = (
+            gripper.q_open.copy()
+            if gripper.approach_open
+            else gripper.joint_positions(g.amplitudes)
+        )
         X_BG = X_BO @ g.X_OG
         if p.receiver_avoids_hander:
             hands, blind = {RECEIVER: HandState(q_pre), HANDER: hander}, ()
@@ -732,7 +739,9 @@ class HandoffExecutive:
         code = HandoffFailure.NONE
         if res.success and p.receiver_avoids_hander:
             positions = {HANDER: state.arm_positions[HANDER], RECEIVER: res.q_goal}
-            q_release = np.minimum(hander.q_fingers, self.pre_shape[HANDER])
+            q_release = self.hands.grippers[HANDER].more_open(
+                hander.q_fingers, self.pre_shape[HANDER]
+            )
             closed = HandState(g.q_fingers)
             closing = self.checks.sweep_conflict(
                 RECEIVER, q_pre, g.q_fingers, {HANDER: hander}, positions
@@ -857,7 +866,9 @@ class HandoffExecutive:
         self.world.hold(RECEIVER)
         # open to the pre-shape the hander approached with: clear of the object and no
         # wider (a joint that stalled more open stays), so the fingers sweep least
-        q_release = np.minimum(self.world.finger_positions(HANDER), self.pre_shape[HANDER])
+        q_release = self.hands.grippers[HANDER].more_open(
+            self.world.finger_positions(HANDER), self.pre_shape[HANDER]
+        )
         r.numbers["release_opening"] = self._open_until_free(HANDER, q_release)
         self._wait(p.hold_time)
         self._check_robots(HandoffFailure.HANDER_RETREAT_COLLISION, "hander's release")
@@ -1023,7 +1034,9 @@ class HandoffExecutive:
         self._execute(RECEIVER, move.trajectory, "descent", guard_support=True)
         self._check_robots(HandoffFailure.PLACE_FAILED, "receiver's descent")
         self.world.hold(None)
-        q_open = np.minimum(self.world.finger_positions(RECEIVER), self.pre_shape[RECEIVER])
+        q_open = self.hands.grippers[RECEIVER].more_open(
+            self.world.finger_positions(RECEIVER), self.pre_shape[RECEIVER]
+        )
         self._gripper(RECEIVER, q_open)
         self._wait(p.hold_time)
         move = self._plan(
