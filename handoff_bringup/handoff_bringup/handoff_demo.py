@@ -92,10 +92,16 @@ class GoalClient:
     destroying an action client while the GraphClient's thread spins the node can end
     that thread (rclpy: "action client pointer is invalid"), after which nothing is
     answered, so a program that sends several goals keeps one GoalClient.
+
+    Every request (goal, result, cancel) is sent from the spin thread: rclpy's
+    ActionClient records a request's sequence number only after sending it, without a
+    lock, so an answer that the spin thread takes first is dropped as "unexpected" and
+    the caller waits forever (the 200-goal soak lost one refusal this way, under load).
     """
 
     def __init__(self, client: GraphClient, wait: float = 60.0) -> None:
         """Wait at most `wait` [s] for the action server (HandoffError if none)."""
+        self.executor = client.executor
         self.action = ActionClient(client.node, ExecuteHandoff, names.EXECUTE_HANDOFF)
         if not self.action.wait_for_server(timeout_sec=wait):
             raise HandoffError(f"action {names.EXECUTE_HANDOFF} is not available after {wait:g} s")
@@ -119,11 +125,13 @@ class GoalClient:
             feedback.append(msg.feedback)
             say(f"[{msg.feedback.phase}] {msg.feedback.text}")
 
-        sent = self.action.send_goal_async(goal, feedback_callback=on_feedback)
+        sent = self._on_spin_thread(
+            lambda: self.action.send_goal_async(goal, feedback_callback=on_feedback)
+        )
         handle = wait_future(sent, 30.0, "goal response")
         if not handle.accepted:
             return Outcome(GoalStatus.STATUS_UNKNOWN, None, feedback, accepted=False)
-        result_future = handle.get_result_async()
+        result_future = self._on_spin_thread(handle.get_result_async)
         t_cancel = math.nan
         if math.isfinite(cancel_after):
             done = threading.Event()
@@ -131,10 +139,15 @@ class GoalClient:
             if not done.wait(cancel_after):
                 say(f"cancelling the goal after {cancel_after:g} s")
                 t_cancel = time.monotonic()
-                handle.cancel_goal_async()
+                self._on_spin_thread(handle.cancel_goal_async)
         answer = wait_future(result_future, timeout, "result")
         seconds = time.monotonic() - t_cancel if math.isfinite(t_cancel) else math.nan
         return Outcome(answer.status, answer.result, feedback, cancel_seconds=seconds)
+
+    def _on_spin_thread(self, request):
+        """The future `request()` returns, `request` run by the spin thread (class
+        docstring): no answer can be taken before its future is recorded."""
+        return wait_future(self.executor.create_task(request), 30.0, "request sent")
 
 
 def wait_future(future, timeout: float, what: str):
