@@ -6,7 +6,9 @@ and argparse: the dataclasses the defaults come from (`HanderParams`, `Execution
 repeated here, one namespace per dataclass with its field names. The command functions
 build the real dataclasses from the parsed options. `tests/core/test_cli_startup.py`
 checks that every value here equals the default of its source, so a changed default
-fails that test until it is changed here too.
+fails that test until it is changed here too. The plain constants with no heavier home
+(the default scene, the known object ids) live here only, and `scene` and `objects`
+import them.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 DEFAULT_SCENE = "scenes/handoff.yaml"
-"""`handoff_core.scene.DEFAULT_SCENE` (config-relative)."""
+"""The default scene file (config-relative); `handoff_core.scene` imports it from here."""
 
 KNOWN_OBJECT_IDS = (
     "small_box",
@@ -24,7 +26,7 @@ KNOWN_OBJECT_IDS = (
     "cube",
     "sphere",
 )
-"""`handoff_core.objects.KNOWN_OBJECT_IDS`, in its order."""
+"""The Table 5.1 object ids, in order; `handoff_core.objects` imports them from here."""
 
 METHOD_NAMES = (
     "thesis",

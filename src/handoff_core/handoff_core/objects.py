@@ -39,17 +39,10 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from handoff_core import kernels
+from handoff_core.cli_defaults import KNOWN_OBJECT_IDS
 from handoff_core.errors import ObjectError
 from handoff_core.mesh_repair import Repair, check_solid, fix_normals, repair_mesh, volume
 
-KNOWN_OBJECT_IDS = (
-    "small_box",
-    "large_box",
-    "small_cylinder",
-    "large_cylinder",
-    "cube",
-    "sphere",
-)
 MESH_SUFFIXES = (".stl", ".obj", ".ply")
 FACET_TOL = 1e-4
 """Largest distance between a cylinder's round side and its mesh [m]."""

@@ -25,11 +25,11 @@ from typing import Any
 import numpy as np
 import yaml
 
+from handoff_core.cli_defaults import DEFAULT_SCENE
 from handoff_core.errors import SceneError
 from handoff_core.paths import config_path
 from handoff_core.transforms import angle_between, invert_pose, make_pose, rpy_to_matrix
 
-DEFAULT_SCENE = "scenes/handoff.yaml"
 WORLD_FRAME = "world"
 BASE_SUFFIX = "_base"
 
