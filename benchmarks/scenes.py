@@ -2,14 +2,17 @@
 
     python -m benchmarks.scenes [--scenes handoff,jaco_to_panda,panda_to_jaco]
                                 [--seeds 1,2,3] [--objects cube,sphere,...] [--n 70000]
+                                [--replan on|cold|off] [--placement optimize|fixed]
                                 [--json out.json]
 
 For every scene (config/scenes/<name>.yaml) each (object, seed) is planned with
-Algorithm 1 (n_h = n_r = `--n`, K_h = K_r = 6; the thesis' settings by default) for the
-object resting on the table, then executed in PyBullet from rank 1 down the ranking
-(`handoff_core.execution`, the same run as `benchmarks.handoff`: hander grasp, carry,
-receiver grasp, release and retreat, place). Prints per scene the object x seed table (ok
-with the hander rank used, or the failure code and its phase) and the failure codes with
+Algorithm 1 (n_h = n_r = `--n`, by default the handoff_executive node's 20,000; K_h = K_r
+= 6) for the object resting on the table, then executed in PyBullet from rank 1 down the
+ranking (`handoff_core.execution`, the same run as `benchmarks.handoff`: hander grasp,
+carry, receiver grasp, release and retreat, place), with the receivers re-planned and the
+handoff pose chosen as `handoff execute` and the handoff_executive node do by default
+(`--replan`, `--placement`). Prints per scene the object x seed table (ok with the hander
+rank used, or the failure code and its phase) and the failure codes with
 their reasons, then one summary row per scene (successes, failure codes, median wall
 time of a handoff), and the machine's yardstick (`../shared/tools/yardstick.py`) beside
 them. The default scene `handoff` is the JACO-to-JACO figure the other two are read
@@ -27,11 +30,16 @@ from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 
+import yaml
+
 from benchmarks.hander import print_yardstick
 from benchmarks.handoff import failures, table
+from handoff_core.cli_defaults import EXECUTE
 from handoff_core.execution import ExecutionParams, HandoffResult, run_handoff
 from handoff_core.execution.cli import stdout_to_stderr
+from handoff_core.execution.params import REPLAN_MODES, replan_fields
 from handoff_core.objects import KNOWN_OBJECT_IDS
+from handoff_core.paths import config_path
 
 SCENES = ("handoff", "jaco_to_panda", "panda_to_jaco")
 """The scenes compared: the default JACO + KG-3 pair, then the two with the Panda."""
@@ -43,14 +51,27 @@ def scene_file(name: str) -> str:
 
 
 def run(
-    scene: str, objects: Sequence[str], seeds: Sequence[int], n: int, progress=None
+    scene: str,
+    objects: Sequence[str],
+    seeds: Sequence[int],
+    n: int,
+    progress=None,
+    replan: str = EXECUTE.replan,
+    placement: str = EXECUTE.placement,
 ) -> list[HandoffResult]:
     """One handoff per (object, seed) in `scene`, in order, from rank 1."""
     results = []
     for obj in objects:
         for seed in seeds:
             params = ExecutionParams(
-                seed=seed, n_hander=n, n_receiver=n, rank=1, workers=1, scene=scene_file(scene)
+                seed=seed,
+                n_hander=n,
+                n_receiver=n,
+                rank=1,
+                workers=1,
+                scene=scene_file(scene),
+                placement=placement,
+                **replan_fields(replan),
             )
             with stdout_to_stderr():
                 result = run_handoff(obj, params)
@@ -58,6 +79,13 @@ def run(
             if progress is not None:
                 progress(scene, result)
     return results
+
+
+def executive_n() -> int:
+    """n_h of the handoff_executive node (config/handoff_executive.yaml): the n a handoff
+    through the graph plans with (the thesis' 70,000 takes about 3x as long)."""
+    doc = yaml.safe_load(config_path("handoff_executive.yaml").read_text())
+    return int(doc["/**"]["ros__parameters"]["n_hander"])
 
 
 def summary(by_scene: dict[str, list[HandoffResult]]) -> str:
@@ -81,7 +109,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--scenes", default=",".join(SCENES), help="comma-separated scene names")
     parser.add_argument("--seeds", default="1,2,3", help="comma-separated seeds")
     parser.add_argument("--objects", default=",".join(KNOWN_OBJECT_IDS))
-    parser.add_argument("--n", type=int, default=ExecutionParams().n_hander, help="n_h = n_r")
+    parser.add_argument(
+        "--n", type=int, default=executive_n(), help="n_h = n_r (default: the executive node's)"
+    )
+    parser.add_argument("--replan", choices=REPLAN_MODES, default=EXECUTE.replan)
+    parser.add_argument("--placement", choices=("optimize", "fixed"), default=EXECUTE.placement)
     parser.add_argument("--json", help="also write every HandoffResult to this JSON file")
     args = parser.parse_args([] if argv is None else argv)  # `python -m benchmarks scenes`
     scenes = [s for s in args.scenes.split(",") if s]
@@ -99,8 +131,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     by_scene = {}
     for scene in scenes:
-        by_scene[scene] = run(scene, objects, seeds, args.n, progress)
-        print(f"## {scene}: full handoff from rank 1 (n_h = n_r = {args.n}, K_h = K_r = 6)\n")
+        by_scene[scene] = run(scene, objects, seeds, args.n, progress, args.replan, args.placement)
+        print(
+            f"## {scene}: full handoff from rank 1 (n_h = n_r = {args.n}, K_h = K_r = 6, "
+            f"re-plan {args.replan}, placement {args.placement})\n"
+        )
         print(table(by_scene[scene], objects, seeds))
         print()
         print(failures(by_scene[scene]))

@@ -120,7 +120,8 @@ def test_light_defaults_equal_those_of_their_sources():
 
 def test_parsed_defaults_build_the_default_parameters():
     """What a command builds from its parsed defaults is what its dataclass defaults to
-    (for `execute`: with the CLI's cold re-plan, `--replan` not given)."""
+    (for `execute`: with the handoff_executive node's re-plan and placement, and
+    `--replan cold --placement fixed` is `ExecutionParams()`, the evaluation's baseline)."""
     from dataclasses import replace
 
     from handoff_core import cli
@@ -135,5 +136,31 @@ def test_parsed_defaults_build_the_default_parameters():
 
     assert cli.hander_params(parsed("plan")) == HanderParams()
     assert trial_params(parsed("trial", "--object", "cube")) == TrialParams()
-    cold = replace(ExecutionParams(), replan_receivers=True, replan_warm=False, replan_ik=False)
-    assert execution_params(parsed("execute", "--object", "cube")) == cold
+    executive = replace(ExecutionParams(), replan_warm=True, replan_ik=True, placement="optimize")
+    assert execution_params(parsed("execute", "--object", "cube")) == executive
+    baseline = parsed("execute", "--object", "cube", "--replan", "cold", "--placement", "fixed")
+    assert execution_params(baseline) == ExecutionParams()
+    off = execution_params(parsed("execute", "--object", "cube", "--plan-receivers"))
+    assert (off.replan_receivers, off.replan_warm, off.placement) == (False, False, "optimize")
+
+
+def test_execute_defaults_are_the_executive_nodes():
+    """`handoff execute` re-plans and places as config/handoff_executive.yaml does."""
+    import yaml
+
+    from handoff_core import cli
+    from handoff_core.execution.params import REPLAN_MODES
+    from handoff_core.paths import config_path
+
+    for mode in REPLAN_MODES:  # the light parser offers the modes the executive knows
+        args = cli.build_parser(["execute"]).parse_args(
+            ["execute", "--object", "cube", "--replan", mode]
+        )
+        assert args.replan == mode
+    doc = yaml.safe_load(config_path("handoff_executive.yaml").read_text())
+    node = doc["/**"]["ros__parameters"]
+    replan = "on" if node["replan_warm"] and node["replan_ik"] else "cold"
+    assert (cli_defaults.EXECUTE.replan, cli_defaults.EXECUTE.placement) == (
+        replan,
+        node["placement"],
+    )

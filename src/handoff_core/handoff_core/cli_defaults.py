@@ -66,7 +66,15 @@ EXECUTION = SimpleNamespace(
     placement="fixed",
     scene=DEFAULT_SCENE,
 )
-"""Defaults of `handoff_core.execution.params.ExecutionParams`."""
+"""Defaults of `handoff_core.execution.params.ExecutionParams` (the evaluation's baseline:
+a cold re-plan of the receivers at the scene's fixed handoff pose)."""
+
+EXECUTE = SimpleNamespace(replan="on", placement="optimize")
+"""The defaults of `handoff execute` that differ from `EXECUTION`: those of the
+handoff_executive node (config/handoff_executive.yaml: `replan_warm`, `replan_ik`,
+`placement`), so the command and the graph execute a handoff the same way: the receivers
+re-planned warm on the held object with their IK in the search, and the handoff pose
+chosen (thesis §6.3). `--replan cold --placement fixed` gives the baseline."""
 
 PLANNING_FIGURES = SimpleNamespace(
     DEFAULT_TRACE_ITERATIONS=140_000,

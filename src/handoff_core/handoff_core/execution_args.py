@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import argparse
 
-from handoff_core.cli_defaults import DEFAULT_SCENE, EXECUTION, SIM
+from handoff_core.cli_defaults import DEFAULT_SCENE, EXECUTE, EXECUTION, SIM
 from handoff_core.trial_cli import add_sim_arguments
 
 
@@ -41,15 +41,17 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--replan",
-        choices=("on", "off"),
+        choices=("on", "cold", "off"),
         help="on: re-plan the receivers on the held object, warm-started, with the "
-        "receiver's IK in the search; off: the plan's receivers (default: a cold re-plan)",
+        "receiver's IK in the search; cold: re-plan from scratch; off: the plan's "
+        f"receivers (default {EXECUTE.replan}, as the handoff_executive node)",
     )
     p.add_argument(
         "--placement",
         choices=("optimize", "fixed"),
-        default=d.placement,
-        help=f"choose the handoff pose for the receiver, or the scene's (default {d.placement})",
+        default=EXECUTE.placement,
+        help="choose the handoff pose for the receiver, or use the scene's "
+        f"(default {EXECUTE.placement}, as the handoff_executive node)",
     )
     add_sim_arguments(p, sim)
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")

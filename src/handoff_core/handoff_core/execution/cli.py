@@ -1,23 +1,25 @@
 """The `handoff execute` subcommand: the five phases of a handoff in PyBullet, without ROS.
 
     handoff execute --object ID|MESH [--mesh-scale S] [--seed S] [--scene F]
-                    [--replan {on,off}] [--placement {optimize,fixed}] [--json]
+                    [--replan {on,cold,off}] [--placement {optimize,fixed}] [--json]
 
 Plans with Algorithm 1 (n_h, K_h, n_r, K_r: the thesis' 70,000 and 6 by default), then
 executes the hander grasp, carry, receiver grasp, release and retreat, and place
 (`executive.HandoffExecutive`). `--replan on` re-plans the receivers on the object as
-held, warm-started from the plan's and with the receiver's IK in the search; `off` uses
-the plan's receivers; without it, a cold re-plan (the default). `--placement optimize`
-chooses the handoff pose for the receiver (`placement`); `fixed` (the default) uses the
-scene's. `--mesh-scale` converts a mesh file's units to metres (0.001 for millimetres), as
-for `handoff plan`; the mesh's repair and unit warnings go to stderr and, with `--json`,
-into the JSON (`object_mesh`, as `handoff plan` gives them). Progress goes to stderr.
-With `--json` stdout is exactly one JSON object (`HandoffResult.to_dict()` and
-`object_mesh`): what PyBullet's C library prints on file
-descriptor 1 while connecting is moved to stderr (`stdout_to_stderr`). Exit status 0 when
-the handoff succeeded, 1 when it failed (the failure code and its reason are printed),
-2 on bad input. `register(subparsers)` adds the subcommand to the `handoff` parser (it
-lives in `handoff_core.execution_args`, which `handoff execute --help` imports instead of
+held, warm-started from the plan's and with the receiver's IK in the search (the
+default); `cold` re-plans from scratch; `off` uses the plan's receivers. `--placement
+optimize` (the default) chooses the handoff pose for the receiver (`placement`); `fixed`
+uses the scene's. The defaults are the handoff_executive node's
+(`cli_defaults.EXECUTE`); `--replan cold --placement fixed` is `ExecutionParams()`, the
+evaluation's baseline. `--mesh-scale` converts a mesh file's units to metres (0.001 for
+millimetres), as for `handoff plan`; the mesh's repair and unit warnings go to stderr and,
+with `--json`, into the JSON (`object_mesh`, as `handoff plan` gives them). Progress goes
+to stderr. With `--json` stdout is exactly one JSON object (`HandoffResult.to_dict()` and
+`object_mesh`): what PyBullet's C library prints on file descriptor 1 while connecting is
+moved to stderr (`stdout_to_stderr`). Exit status 0 when the handoff succeeded, 1 when it
+failed (the failure code and its reason are printed), 2 on bad input.
+`register(subparsers)` adds the subcommand to the `handoff` parser (it lives in
+`handoff_core.execution_args`, which `handoff execute --help` imports instead of
 this module and the executive).
 """
 
@@ -31,9 +33,10 @@ import os
 import sys
 from collections.abc import Iterator
 
+from handoff_core.cli_defaults import EXECUTE
 from handoff_core.errors import HandoffError
 from handoff_core.execution.executive import HandoffExecutive
-from handoff_core.execution.params import ExecutionParams
+from handoff_core.execution.params import ExecutionParams, replan_fields
 from handoff_core.execution.records import HandoffResult
 from handoff_core.execution_args import register as register
 from handoff_core.gripper import reaches_of
@@ -59,8 +62,10 @@ def stdout_to_stderr() -> Iterator[None]:
 def execution_params(args: argparse.Namespace) -> ExecutionParams:
     """ExecutionParams of the parsed arguments (validated by the executive)."""
     replan = getattr(args, "replan", None)
-    if replan == "on" and args.plan_receivers:
-        raise HandoffError("--plan-receivers and --replan on contradict each other")
+    if args.plan_receivers and replan not in (None, "off"):
+        raise HandoffError(f"--plan-receivers and --replan {replan} contradict each other")
+    if replan is None:
+        replan = "off" if args.plan_receivers else EXECUTE.replan
     return ExecutionParams(
         seed=args.seed,
         n_hander=args.n_hander,
@@ -69,10 +74,8 @@ def execution_params(args: argparse.Namespace) -> ExecutionParams:
         k_receiver=args.k_receiver,
         workers=args.workers,
         rank=args.rank,
-        replan_receivers=not args.plan_receivers and replan != "off",
-        replan_warm=replan == "on",
-        replan_ik=replan == "on",
-        placement=getattr(args, "placement", ExecutionParams().placement),
+        **replan_fields(replan),
+        placement=args.placement,
         scene=args.scene,
         sim=SimParams(gui=args.gui, density=args.density, finger_force=args.finger_force),
     )

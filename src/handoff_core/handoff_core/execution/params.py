@@ -178,3 +178,19 @@ class ExecutionParams:
 
 RECEIVER_FIELDS_SET = frozenset({"n_iterations", "k", "pool", "seed", "target_angle"})
 """ReceiverParams fields the executive sets itself for a receiver search (no overrides)."""
+
+REPLAN_MODES = ("on", "cold", "off")
+"""How the receivers are found for the grasp as held (`handoff execute --replan`)."""
+
+
+def replan_fields(mode: str) -> dict[str, bool]:
+    """The ExecutionParams fields of a re-plan mode: "on" re-plans the receivers on the
+    held object warm-started, with their IK in the search (thesis §6.3); "cold" re-plans
+    from scratch; "off" executes the plan's receivers."""
+    if mode not in REPLAN_MODES:
+        raise PlanningError(f"replan must be one of {', '.join(REPLAN_MODES)}, got {mode!r}")
+    return {
+        "replan_receivers": mode != "off",
+        "replan_warm": mode == "on",
+        "replan_ik": mode == "on",
+    }
