@@ -461,6 +461,12 @@ class HandoffExecutive:
     # ------------------------------------------------------------------ 1. hander grasp
     def _hander_grasp(self, plan: HandoffPlan) -> None:
         p, r = self.params, self._begin(Phase.HANDER_GRASP)
+        if not plan.grasps:
+            why = plan.shortfall or "the planner returned none"
+            raise PhaseFailedError(
+                HandoffFailure.NO_HANDER_MOTION,
+                f"the plan has no hander grasp of the {self.obj.name}: {why}",
+            )
         # exact_rank: the rank-th grasp alone (an evaluation of that rank); else down the ranking
         ranked_grasps = plan.grasps[p.rank - 1 : p.rank if p.exact_rank else None]
         t = time.perf_counter()
