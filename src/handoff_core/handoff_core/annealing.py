@@ -13,6 +13,11 @@ Euclidean in normalized coordinates; a periodic variable (period 2, e.g. an
 angle mapped from [-1, 1]) is measured by its chord on a circle of
 circumference 2, which equals the wrapped difference for small differences.
 
+The per-step work (eqs 3.11-3.13, the archive's merge, the avoid list's queries) runs
+in the compiled kernels of `annealing_kernels`, fed with the uniforms this module draws
+from the run's generator in a fixed order and shape per step, so a seed gives the same
+run as the numpy formulation it replaced (that module's docstring).
+
 Every run keeps its best cost against the evaluations (`AnnealResult.history_best`,
 thesis Fig 5.1); `recording()` hands the finished runs to a caller that cannot reach
 them otherwise (a planner returns its grasps, not its annealing runs).
@@ -28,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from handoff_core import annealing_kernels as ak
 from handoff_core.errors import PlanningError
 from handoff_core.progress import ProgressFn
 
@@ -54,20 +60,11 @@ def temperature(k: np.ndarray | float, t0: float, D: int, c: float = 1.0) -> np.
     return t0 * np.exp(-c * np.power(k, 1.0 / D))
 
 
-def _fold(states: np.ndarray, periodic: np.ndarray | None) -> np.ndarray:
-    """Map coordinates back into [-1, 1]: reflect at the bounds, or wrap periodic ones."""
-    out = np.abs(states) > 1.0
-    if not out.any():
-        return states
-    x = states[out]
-    y = np.mod(x + 1.0, 4.0)
-    folded = np.where(y > 2.0, 4.0 - y, y) - 1.0
-    if periodic is not None and periodic.any():
-        wrap = np.broadcast_to(periodic, states.shape)[out]
-        folded = np.where(wrap, np.mod(x + 1.0, 2.0) - 1.0, folded)
-    states = states.copy()
-    states[out] = folded
-    return states
+def _periodic_mask(D: int, periodic: np.ndarray | None) -> np.ndarray:
+    """`(D,)` bool, all False for None (the kernels take a mask)."""
+    if periodic is None:
+        return np.zeros(D, dtype=bool)
+    return np.ascontiguousarray(periodic, dtype=bool)
 
 
 def neighbors(
@@ -91,14 +88,13 @@ def neighbors(
     the proposal symmetric, unlike clipping, which piles states on the faces);
     `periodic` `(D,)` bool marks variables that wrap around instead.
     """
-    states = np.asarray(states, dtype=float)
-    T = np.asarray(T, dtype=float)
-    if T.ndim == 1:
-        T = T[:, None]
+    states = np.array(states, dtype=float, order="C")
+    T = np.array(np.broadcast_to(np.asarray(T, dtype=float), states.shape[:1]), order="C")
     u = rng.random((2, *states.shape))
     # T (1 + 1/T)^R as T exp(R ln(1 + 1/T)): one log per chain, exp is cheaper than power.
-    step = T * np.exp((2.0 * u[1] - 1.0) * np.log1p(1.0 / T))
-    return _fold(states + np.copysign(step, u[0] - 0.5), periodic)
+    out = np.empty_like(states)
+    ak.neighbors(states, T, u, _periodic_mask(states.shape[1], periodic), out)
+    return out
 
 
 def accept_moves(
@@ -114,13 +110,13 @@ def accept_moves(
     state never, and between two infeasible states the chain moves (a random
     walk, so it can leave an infeasible plateau).
     """
-    c_current = np.asarray(c_current, dtype=float)
-    c_new = np.asarray(c_new, dtype=float)
-    with np.errstate(invalid="ignore"):
-        delta = (c_current - c_new) / T
-    delta = np.where(np.isinf(c_current) & np.isinf(c_new), np.inf, delta)
+    c_new = np.array(c_new, dtype=float, order="C", ndmin=1)
+    c_current = np.array(np.broadcast_to(np.asarray(c_current, dtype=float), c_new.shape))
+    T = np.array(np.broadcast_to(np.asarray(T, dtype=float), c_new.shape))
     # log(R) < delta is exp(delta) > R without overflow; R in (0, 1].
-    return np.log(1.0 - rng.random(c_new.shape)) < delta
+    out = np.empty(c_new.shape, dtype=bool)
+    ak.accept(c_current, c_new, T, rng.random(c_new.shape), out)
+    return out
 
 
 @dataclass(frozen=True)
@@ -217,34 +213,30 @@ def recording() -> Iterator[list[tuple[str, AnnealResult]]]:
 
 
 class _PointSet:
-    """Growable set of states with fast "any within radius" queries."""
+    """Growable set of states with fast "any within radius" queries (kept embedded)."""
 
     def __init__(self, D: int, periodic: np.ndarray | None, capacity: int = 64):
-        self._periodic = periodic
+        self.periodic = _periodic_mask(D, periodic)
+        self.n_emb = _embed_dim(D, periodic)
         self.states = np.empty((capacity, D))
-        self._emb = np.empty((capacity, _embed_dim(D, periodic)))
-        self._sq = np.empty(capacity)
+        self.emb = np.empty((capacity, self.n_emb))
         self.n = 0
 
     def add(self, state: np.ndarray) -> None:
         if self.n == self.states.shape[0]:
             grow = self.states.shape[0]
             self.states = np.concatenate([self.states, np.empty_like(self.states[:grow])])
-            self._emb = np.concatenate([self._emb, np.empty_like(self._emb[:grow])])
-            self._sq = np.concatenate([self._sq, np.empty(grow)])
-        e = _embed(state[None], self._periodic)[0]
+            self.emb = np.concatenate([self.emb, np.empty_like(self.emb[:grow])])
         self.states[self.n] = state
-        self._emb[self.n] = e
-        self._sq[self.n] = e @ e
+        ak.embed_row(self.states[self.n], self.periodic, self.emb[self.n])
         self.n += 1
 
     def near(self, states: np.ndarray, radius: float) -> np.ndarray:
-        """`(B,)` bool: state within `radius` of a member."""
-        if self.n == 0:
-            return np.zeros(states.shape[0], dtype=bool)
-        e = _embed(states, self._periodic)
-        d2 = np.sum(e * e, axis=1)[:, None] + self._sq[: self.n] - 2.0 * (e @ self._emb[: self.n].T)
-        return np.any(d2 < radius * radius, axis=1)
+        """`(B,)` bool: state within `radius` of a member (`states` (B, D) C-contiguous)."""
+        out = np.zeros(states.shape[0], dtype=bool)
+        if self.n:
+            ak.near(states, self.periodic, self.emb, self.n, float(radius * radius), out)
+        return out
 
 
 def near_states(
@@ -255,7 +247,7 @@ def near_states(
     Distances as everywhere here: Euclidean in normalized coordinates, periodic
     variables by their chord (see the module docstring).
     """
-    states = np.atleast_2d(np.asarray(states, dtype=float))
+    states = np.array(states, dtype=float, order="C", ndmin=2)
     found = _PointSet(states.shape[1], periodic, capacity=max(len(others), 1))
     for other in np.atleast_2d(np.asarray(others, dtype=float)).reshape(-1, states.shape[1]):
         found.add(other)
@@ -264,16 +256,6 @@ def near_states(
 
 def _embed_dim(D: int, periodic: np.ndarray | None) -> int:
     return D + (0 if periodic is None else int(periodic.sum()))
-
-
-def _embed(states: np.ndarray, periodic: np.ndarray | None) -> np.ndarray:
-    """Coordinates whose Euclidean distance is the normalized-state distance."""
-    if periodic is None or not periodic.any():
-        return states
-    angle = np.pi * states[:, periodic]
-    return np.concatenate(
-        [states[:, ~periodic], np.cos(angle) / np.pi, np.sin(angle) / np.pi], axis=1
-    )
 
 
 class _Archive:
@@ -293,16 +275,14 @@ class _Archive:
         D: int,
         capacity: int,
         radius: float,
-        periodic: np.ndarray | None,
         buffer: int,
         avoid: _PointSet,
         avoid_radius: float,
     ):
         self.capacity = capacity
-        self.r2 = radius * radius
-        self.periodic = periodic
+        self.r2 = float(radius * radius)
         self.avoid = avoid
-        self.avoid_radius = avoid_radius
+        self.avoid_radius = float(avoid_radius)
         self.states = np.empty((0, D))
         self.costs = np.empty(0)
         self._buf_states = np.empty((buffer, D))
@@ -311,35 +291,25 @@ class _Archive:
         self._threshold = np.inf
 
     def offer(self, states: np.ndarray, costs: np.ndarray) -> None:
-        take = costs < self._threshold  # inf and nan never pass
-        m = int(np.count_nonzero(take))
-        if m == 0:
-            return
-        if self._n_buf + m > self._buf_costs.shape[0]:
+        """Buffer the rows of `states (B, D)` whose `costs (B,)` beat the kept worst."""
+        n = ak.offer(self._buf_states, self._buf_costs, self._n_buf, states, costs, self._threshold)
+        if n < 0:
             self._merge()
-            take &= costs < self._threshold
-            m = int(np.count_nonzero(take))
-        self._buf_states[self._n_buf : self._n_buf + m] = states[take]
-        self._buf_costs[self._n_buf : self._n_buf + m] = costs[take]
-        self._n_buf += m
+            n = ak.offer(self._buf_states, self._buf_costs, 0, states, costs, self._threshold)
+        self._n_buf = n
 
     def _merge(self) -> None:
         n = self._n_buf
         pool = np.concatenate([self.states, self._buf_states[:n]])
         pool_costs = np.concatenate([self.costs, self._buf_costs[:n]])
         self._n_buf = 0
-        order = np.argsort(pool_costs, kind="stable")
-        pool, pool_costs = pool[order], pool_costs[order]
-        emb = _embed(pool, self.periodic)
-        alive = np.flatnonzero(~self.avoid.near(pool, self.avoid_radius))  # in cost order
-        chosen: list[int] = []
-        while len(chosen) < self.capacity and alive.size:
-            i = int(alive[0])
-            chosen.append(i)
-            diff = emb[alive] - emb[i]
-            alive = alive[np.einsum("ij,ij->i", diff, diff) >= self.r2]
+        avoid = self.avoid
+        chosen = ak.merge(
+            pool, pool_costs, avoid.periodic, avoid.n_emb, avoid.emb, avoid.n,
+            self.avoid_radius * self.avoid_radius, self.capacity, self.r2,
+        )  # fmt: skip
         self.states, self.costs = pool[chosen], pool_costs[chosen]
-        full = len(chosen) == self.capacity
+        full = chosen.size == self.capacity
         self._threshold = float(self.costs[-1]) if full else np.inf
 
     def refresh(self) -> None:
@@ -468,7 +438,6 @@ def anneal(
         D,
         max(4 * keep, keep + 16),
         distinct_radius,
-        periodic,
         buffer=max(1024, 4 * B),
         avoid=avoid,
         avoid_radius=avoid_radius,
@@ -510,42 +479,54 @@ def anneal(
         pending[b] = True
         n_jumps += 1
 
+    periodic_mask = _periodic_mask(D, periodic)
+    inv_D = 1.0 / D
+    avoid_r2 = float(avoid_radius * avoid_radius)
+    t0_gen, t0_acc = float(schedule.t0_generate), float(t0_accept)
+    T_acc = np.empty(B)
+    jumped_all = np.zeros(B, dtype=bool)
+    moved_all = np.zeros(B, dtype=bool)
+    tested_all = np.zeros(B, dtype=np.int64)
+    hit_all = np.zeros(B, dtype=np.int64)
     for step in range(1, n_steps + 1):
         nb = min(B, n_iterations - n_eval)
-        steps[:nb] += 1
-        root = np.power(steps[:nb], 1.0 / D)  # eq 3.11, shared by both temperatures
-        T_gen = schedule.t0_generate * np.exp(-c_gen * root)
-        T_acc = t0_accept * np.exp(-c_acc * root)
-        proposals = neighbors(states[:nb], T_gen, rng, periodic)
-        jumped = pending[:nb].copy()
-        if jumped.any():
-            proposals[jumped] = jump_states[:nb][jumped]
-            pending[:nb] = False
-        c_new = _evaluate(cost_fn, proposals)
+        # eqs 3.11 and 3.12 (the uniforms are drawn for every chain, jumped or not)
+        u = rng.random((2, nb, D))
+        proposals = np.empty((nb, D))
+        jumped, moved, tested = jumped_all[:nb], moved_all[:nb], tested_all[:nb]
+        ak.propose(
+            states, steps, nb, inv_D, t0_gen, c_gen, t0_acc, c_acc, u, periodic_mask,
+            pending, jump_states, proposals, T_acc, jumped,
+        )  # fmt: skip
+        c_raw = np.array(cost_fn(proposals), dtype=float)
+        if c_raw.shape != (nb,):
+            raise PlanningError(f"cost function must return shape ({nb},), got {c_raw.shape}")
         n_eval += nb
-        moved = accept_moves(costs[:nb], c_new, T_acc, rng) | jumped
+        c_new = np.empty(nb)
+        # eq 3.13; a nan cost counts as +inf, a jumped chain always moves
+        m = ak.accept_step(
+            costs[:nb], c_raw, T_acc[:nb], rng.random(nb), jumped, c_new, moved, tested
+        )
         if feasible_fn is not None:
-            tested = np.flatnonzero(moved & np.isfinite(c_new))
-            if tested.size:
-                bad = tested[~_feasible(feasible_fn, proposals[tested])]
-                c_new[bad] = np.inf
-                moved[bad] &= jumped[bad]
-            c_offer = np.full(nb, np.inf)
-            c_offer[tested] = c_new[tested]
+            c_offer = np.empty(nb)
+            ok = np.zeros(0, dtype=bool)
+            if m:
+                ok = np.array(_feasible(feasible_fn, proposals[tested[:m]]), dtype=bool)
+            ak.screen(tested[:m], ok, jumped, c_new, moved, c_offer)
         else:
             c_offer = c_new
-        states[:nb][moved] = proposals[moved]
-        costs[:nb][moved] = c_new[moved]
+        best = min(best, ak.apply_moves(states[:nb], costs[:nb], proposals, c_new, moved, c_offer))
         archive.offer(proposals, c_offer)
-        best = min(best, float(c_offer.min()))
         hist_eval[step], hist_best[step] = n_eval, best
 
         n_avoid = avoid.n
         if n_avoid:
-            hit = np.flatnonzero(moved & ~jumped)
-            if hit.size:
-                for b in hit[avoid.near(states[hit], avoid_radius)]:
-                    jump(int(b))
+            n_hit = ak.hits(
+                states[:nb], moved, jumped, periodic_mask, avoid.emb, n_avoid,
+                avoid_r2, hit_all,
+            )  # fmt: skip
+            for b in hit_all[:n_hit].tolist():
+                jump(b)
         if check_fn is not None:
             while n_eval >= next_check:
                 next_check += check_interval

@@ -36,6 +36,10 @@ from handoff_core.errors import RobotError
 IK_BACKENDS = ("numba", "pinocchio")
 """`ArmModel.backend`: the compiled descent (`ik_kernel`) or the Pinocchio reference."""
 
+_ORTHONORMAL_TOL = 1e-6 + 1e-5 * np.eye(3)
+"""|R^T R - I| bound of a target's rotation, elementwise: `np.allclose(R.T @ R, I,
+atol=1e-6)` (its default rtol 1e-5) without its per-call overhead."""
+
 
 @dataclass(frozen=True)
 class IkResult:
@@ -102,7 +106,11 @@ class ArmModel:
     def random_configuration(self, rng: np.random.Generator | None = None) -> np.ndarray:
         """Uniformly random joint angles within the limits, (nq,) [rad]."""
         rng = self._rng if rng is None else rng
-        return rng.uniform(self.lower, self.upper)
+        span = self.upper - self.lower  # what Generator.uniform(lower, upper) computes
+        if not np.isfinite(span).all():
+            return rng.uniform(self.lower, self.upper)  # raises its OverflowError
+        # Generator.uniform's own formula, lower + (upper - lower) u, from the same draws
+        return self.lower + span * rng.random(span.shape[0])
 
     def fk(self, q: np.ndarray) -> np.ndarray:
         """X_BG, the tip frame in the base frame: q (nq,) -> (4, 4); q (N, nq) -> (N, 4, 4)."""
@@ -147,7 +155,7 @@ class ArmModel:
         if X.shape != (4, 4) or not np.all(np.isfinite(X)):
             raise RobotError(f"X_BG must be a finite (4, 4) pose, got shape {X.shape}")
         R = X[:3, :3]
-        if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        if not np.all(np.abs(R.T @ R - np.eye(3)) <= _ORTHONORMAL_TOL) or _det3(R) < 0:
             raise RobotError("X_BG's rotation part is not a rotation matrix")
         rng = self._rng if rng is None else rng
         rest = None if rest is None else self.clip(np.asarray(rest, dtype=float))
@@ -167,7 +175,11 @@ class ArmModel:
                 0,
                 time.perf_counter() - t0,
             )
-        oMdes = pin.SE3(R.copy(), X[:3, 3].copy())
+        if self.backend == "numba":  # the target as the kernel takes it, pin.SE3's layout
+            oMdes = np.eye(4)
+            oMdes[:3, :3], oMdes[:3, 3] = R, X[:3, 3]
+        else:
+            oMdes = pin.SE3(R.copy(), X[:3, 3].copy())
         best = (np.inf, np.inf, None)
         iters = 0
         for start in range(restarts + 1):
@@ -223,7 +235,7 @@ class ArmModel:
 
     def _solve(
         self,
-        oMdes: pin.SE3,
+        oMdes: pin.SE3 | np.ndarray,
         q: np.ndarray,
         tol_p: float,
         tol_r: float,
@@ -231,12 +243,17 @@ class ArmModel:
         stall: int | None = None,
         rest: np.ndarray | None = None,
     ) -> tuple[np.ndarray, float, float, int]:
-        """One Levenberg-Marquardt descent from q; returns (q, position err, rotation err, its)."""
+        """One Levenberg-Marquardt descent from q; returns (q, position err, rotation err, its).
+
+        `oMdes`: the target X_BG*, a `pin.SE3`, or for the compiled descent its (4, 4)
+        homogeneous matrix (C-contiguous).
+        """
         max_stall = self.LM_STALL if stall is None else stall
         if self.backend == "numba":
             c = self.chain
             q, pe, re, it = ik_kernel.solve(
-                c.X_PJ, c.axes, c.X_JT, np.ascontiguousarray(oMdes.homogeneous),
+                c.X_PJ, c.axes, c.X_JT,
+                oMdes if isinstance(oMdes, np.ndarray) else np.ascontiguousarray(oMdes.homogeneous),
                 np.array(q, dtype=float),
                 self.lower, self.upper, tol_p, tol_r, max_it, max_stall,
                 q if rest is None else rest, rest is not None, self.LM_DAMPING0,
@@ -338,6 +355,12 @@ class ArmModel:
                 q = self.clip(q + 2.0 * g)
             best = max(best, float(np.linalg.norm(self.fk(q)[:3, 3] - self.shoulder)))
         return best
+
+
+def _det3(R: np.ndarray) -> float:
+    """det R of a 3x3 matrix by cofactors (np.linalg.det's LAPACK call costs more here)."""
+    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
 
 def load_arm(urdf_path: str | Path, tip_frame: str, backend: str = "numba") -> ArmModel:

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from handoff_core import kernels
+from handoff_core import annealing_kernels, kernels
 from handoff_core.errors import PlanningError
 from handoff_core.grasp_state import N_POSE, GraspStateSpace
 from handoff_core.gripper import GripperModel
@@ -118,9 +118,9 @@ class HanderCostModel:
             m = s.shape[0]
             if 0 < m <= s_last.shape[0]:
                 # candidate rows by the first coordinate, then every row compared exactly
-                eq = s[:, 0, None] == s_last[:, 0]
-                idx = eq.argmax(axis=1)
-                if eq[np.arange(m), idx].all() and np.array_equal(s_last[idx], s):
+                rows = s if s.flags.c_contiguous and s.flags.writeable else np.array(s, order="C")
+                idx = annealing_kernels.find_rows(rows, s_last)
+                if idx.size:
                     return last[1][idx], last[2][idx], last[3][idx]
         return self._new_grasps(s)
 

@@ -694,6 +694,9 @@ def warm() -> None:
     from handoff_core import ik_kernel  # the arm's IK descent (arm.ArmModel)
 
     ik_kernel.warm()
+    from handoff_core import annealing_kernels  # the annealer's steps (annealing.anneal)
+
+    annealing_kernels.warm()
 
 
 def main(argv: list[str] | None = None) -> int:
