@@ -42,7 +42,7 @@ from handoff_ros import conversions, graph, parameters
 from handoff_ros.admission import AdmissionQueue, BusyError, executor_threads
 from handoff_ros.markers import plan_markers
 from handoff_ros.parameters import ParameterSpec, values
-from handoff_ros.runtime import refuse, spin_node
+from handoff_ros.runtime import load_kernels, refuse, spin_node
 
 ROLE = "hander"
 SEARCH = (
@@ -112,6 +112,7 @@ class HanderGraspPlannerNode(Node):
         self._scene = load_scene(p["scene"])
         self._arm_name = p["arm"]
         self._planner = HanderPlanner.from_scene(self._scene, self._arm_name)
+        load_kernels(self)
         self._queue = AdmissionQueue(p["max_queue"])
         self.executor_threads = executor_threads(p["max_queue"])
         """Threads `handoff_ros.runtime.spin_node` gives the executor."""

@@ -76,3 +76,21 @@ def introspect(node: Node, service_or_client) -> None:
     service_or_client.configure_introspection(
         node.get_clock(), SERVICE_EVENT_QOS, ServiceIntrospectionState.CONTENTS
     )
+
+
+def load_kernels(node: Node) -> float:
+    """Load the compiled kernels (numba's cache, filled at build time) before serving.
+
+    A planner's first request would otherwise pay for it (0.5-2 s: the first kernel call
+    of a process reads and links the cached machine code). Returns the seconds taken and
+    logs them.
+    """
+    import time
+
+    from handoff_core import kernels
+
+    t0 = time.perf_counter()
+    kernels.warm()
+    seconds = time.perf_counter() - t0
+    node.get_logger().info(f"compiled kernels loaded in {seconds:.2f} s")
+    return seconds

@@ -42,7 +42,7 @@ from handoff_msgs.srv import EvaluateReceiverGrasps
 from handoff_ros import conversions, graph, parameters
 from handoff_ros.parameters import ParameterSpec, values
 from handoff_ros.receiver_conversions import replan_inputs
-from handoff_ros.runtime import introspect, refuse, spin_node
+from handoff_ros.runtime import introspect, load_kernels, refuse, spin_node
 
 ROLE = "receiver"
 SEARCH = ("n_iterations", "k", "n_chains", "seed", "gws_mu", "gws_cone_edges", "min_rim_margin")
@@ -85,6 +85,7 @@ class ReceiverGraspPlannerNode(Node):
         placement = self._scene.arm(p["arm"])
         gripper_file = config_path(p["gripper"]) if p["gripper"] else placement.gripper
         self._planner = ReceiverPlanner(load_gripper(gripper_file))
+        load_kernels(self)
         self._arm_name = p["arm"]
         self._arm_model: ArmModel | None = None
         self._grippers: dict[str, GripperModel] = {}

@@ -62,6 +62,13 @@ def scene_request(
     return request
 
 
+def test_compiled_kernels_are_loaded_before_the_service_is_announced(planner):
+    """The first request does not pay for loading numba's cached kernels (issue 14)."""
+    log = planner[0].log()
+    assert "compiled kernels loaded in" in log
+    assert log.index("compiled kernels loaded in") < log.index("serving /plan_handoff")
+
+
 def test_plan_returns_ranked_grasps_and_publishes_them(planner, ros_node):
     node, client = planner
     response = call(ros_node, client, scene_request(), timeout=120.0)
