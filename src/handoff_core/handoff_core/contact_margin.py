@@ -43,7 +43,7 @@ _COPIES: dict[tuple[int, int], tuple[trimesh.Trimesh, trimesh.Trimesh]] = {}
 """(process id, id of a mesh) -> (the mesh, its copy made in that process)."""
 
 
-def _process_copy(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+def process_copy(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
     """A copy of `mesh` whose spatial index is built in this process.
 
     trimesh builds its triangle index (rtree) lazily and caches it on the mesh; one built
@@ -71,7 +71,7 @@ def rim_margin(
 ) -> float:
     """The grasp's rim margin [m] (module docstring) for the object `mesh` (in O), the
     gripper's palm at X_OG (4, 4) and its fingers at q_fingers (nj,) [rad]."""
-    mesh = _process_copy(mesh)
+    mesh = process_copy(mesh)
     p_GC, n_GC = gripper.virtual_contacts(np.asarray(q_fingers, dtype=float))
     R, t = X_OG[:3, :3], X_OG[:3, 3]
     p_OC = p_GC @ R.T + t

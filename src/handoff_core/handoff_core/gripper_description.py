@@ -134,7 +134,10 @@ class GripperDescription:
     - `approach_open`: the hand approaches a receiving grasp fully open (q_open) and
       closes only there, instead of in the grasp's pre-shape (a parallel jaw: its
       pre-shape, the search's amplitudes, can clear the held object by a millimetre,
-      which the object's sway in the hander's fingers takes up).
+      which the object's sway in the hander's fingers takes up);
+    - `antipodal_seeds`: a quarter of the annealing chains start from the opposition
+      pairs placed across the object (`antipodal_seeds`), not at random (a parallel jaw:
+      its straddling grasps fill too thin a basin for the annealer to find).
     """
 
     name: str
@@ -161,6 +164,7 @@ class GripperDescription:
     payload: float
     patch_contacts: bool = False
     approach_open: bool = False
+    antipodal_seeds: bool = False
 
 
 def read_gripper_description(path: str | Path) -> GripperDescription:

@@ -56,6 +56,9 @@ Closing (`gripper_description.Underactuation`):
 gives its patch's corners as contacts (`GripperDescription.patch_contacts`).
 `closing.approach_open` (default true for `parallel_jaw`): the hand approaches a receiving
 grasp fully open (`GripperDescription.approach_open`).
+`closing.antipodal_seeds` (default true for `parallel_jaw`): a quarter of the annealing
+chains start from the opposition pairs placed across the object
+(`GripperDescription.antipodal_seeds`).
 Each finger closes in the direction its proximal joint moves in the eigengrasps.
 """
 
@@ -326,6 +329,7 @@ class _UrdfParser(_Parser):
             **self.physical(doc),
             patch_contacts=self.jaw_flag(doc, "patch_contacts"),
             approach_open=self.jaw_flag(doc, "approach_open"),
+            antipodal_seeds=self.jaw_flag(doc, "antipodal_seeds"),
         )
 
     def jaw_flag(self, doc: dict, key: str) -> bool:

@@ -33,6 +33,7 @@ import time
 import numpy as np
 
 from handoff_core.annealing import AnnealResult
+from handoff_core.antipodal_seeds import initial_states
 from handoff_core.arm import ArmModel, load_arm
 from handoff_core.closing import ClosingParams, FingerCloser
 from handoff_core.cost_models import HanderCostModel
@@ -185,6 +186,7 @@ class HanderPlanner:
 
         def search(run_params: HanderParams) -> AnnealResult:
             t = time.perf_counter()
+            initial = initial_states(cost, run_params.n_chains, run_params.seed)
             result = search_pre_grasps(
                 cost,
                 run_params,
@@ -193,6 +195,7 @@ class HanderPlanner:
                 check_fn=None if self.arm is None else feasible,
                 check_interval=params.ik_check_interval,
                 avoid_radius=params.avoid_radius,
+                initial=initial,
             )
             timing["annealing"] += time.perf_counter() - t
             return result

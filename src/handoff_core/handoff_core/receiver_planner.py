@@ -54,6 +54,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from handoff_core.annealing import AnnealResult, Schedule
+from handoff_core.antipodal_seeds import initial_states
 from handoff_core.arm import ArmModel
 from handoff_core.closing import ClosingParams, dense_link_samples
 from handoff_core.contact_margin import rim_margin
@@ -287,7 +288,7 @@ class ReceiverPlanner:
             backend=params.backend,
             avoid_hander=params.avoid_hander,
         )
-        initial = None
+        initial = None if warm_start else initial_states(cost, params.n_chains, params.seed)
         if warm_start:
             seeds = list(warm_start)[: params.n_chains]
             X = np.array([np.asarray(g.X_OG, dtype=float) for g in seeds])
