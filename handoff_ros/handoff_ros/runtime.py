@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 
 import rclpy
@@ -85,8 +86,6 @@ def load_kernels(node: Node) -> float:
     of a process reads and links the cached machine code). Returns the seconds taken and
     logs them.
     """
-    import time
-
     from handoff_core import kernels
 
     t0 = time.perf_counter()

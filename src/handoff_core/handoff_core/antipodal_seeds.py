@@ -18,8 +18,9 @@ start from straddles instead of random states:
    the palm pose X_OG maps the contacts' segment onto p1 -> p2 (midpoints together), with
    a random roll about that axis;
 3. the feasible ones (the cost model's collision test) are ranked by their cost (eq 3.1)
-   and the best ones pairwise farther apart than `DISTINCT_RADIUS` (normalized state
-   distance, as the annealer's archive) returned as states (`GraspStateSpace.from_grasps`).
+   and the best ones pairwise farther apart than `grasp_search.DISTINCT_RADIUS`
+   (normalized state distance: the same pre-grasp for the search) returned as states
+   (`GraspStateSpace.from_grasps`).
 
 Everything is drawn from the given generator, so a seed gives the same states. Frames: O
 object, G palm. Lengths in metres.
@@ -33,6 +34,7 @@ import trimesh
 from handoff_core.annealing import near_states
 from handoff_core.contact_margin import process_copy
 from handoff_core.cost_models import HanderCostModel
+from handoff_core.grasp_search import DISTINCT_RADIUS
 from handoff_core.transforms import rotvec_to_matrix
 
 MAX_OPPOSITION_ANGLE = np.radians(20.0)
@@ -43,8 +45,6 @@ CANDIDATES = 256
 """Surface points tried per call."""
 ROLLS = 4
 """Random rolls about the pair's axis tried per antipodal pair."""
-DISTINCT_RADIUS = 0.1
-"""Normalized-state distance within which two seeds are the same."""
 STREAM = 0x5EED
 """Second entropy word of the seeds' generator (`initial_states`: seeded with the run's
 seed), so their draws are not the annealer's own stream."""

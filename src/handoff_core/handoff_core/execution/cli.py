@@ -61,7 +61,7 @@ def stdout_to_stderr() -> Iterator[None]:
 
 def execution_params(args: argparse.Namespace) -> ExecutionParams:
     """ExecutionParams of the parsed arguments (validated by the executive)."""
-    replan = getattr(args, "replan", None)
+    replan = args.replan
     if args.plan_receivers and replan not in (None, "off"):
         raise HandoffError(f"--plan-receivers and --replan {replan} contradict each other")
     if replan is None:
