@@ -28,6 +28,7 @@ Three check modes share the pair list:
 from __future__ import annotations
 
 import enum
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -155,6 +156,24 @@ class ArmGeometry:
         ]
 
 
+@functools.lru_cache(maxsize=8)
+def _urdf_collision_model(
+    path: str, mtime_ns: int, size: int
+) -> tuple[pin.Model, pin.GeometryModel]:
+    """The URDF's full model and collision geometry, parsed once per file version.
+
+    A new finger posture needs only `pin.buildReducedModel` (about 0.1 ms), not a parse
+    (about 1 s for the Panda with its visual meshes): the receiver's release sweep asks for
+    a few postures per candidate. The cached models are shared and never modified (the
+    reduction copies them). mtime_ns and size key the file's version.
+    """
+    # package://<name>/... mesh paths resolve beside the URDF (pybullet_data's robots)
+    dirs = [str(Path(path).parent), str(Path(path).parent.parent)]
+    return pin.buildModelsFromUrdf(
+        path, package_dirs=dirs, geometry_types=pin.GeometryType.COLLISION
+    )
+
+
 def load_arm_geometry(
     urdf_path: str | Path,
     arm_joint_names: Sequence[str],
@@ -169,10 +188,9 @@ def load_arm_geometry(
     """
     path = Path(urdf_path)
     try:
-        # package://<name>/... mesh paths resolve beside the URDF (pybullet_data's robots)
-        dirs = [str(path.parent), str(path.parent.parent)]
-        full, collision, _visual = pin.buildModelsFromUrdf(str(path), package_dirs=dirs)
-    except (RuntimeError, ValueError) as exc:
+        stat = path.stat()
+        full, collision = _urdf_collision_model(str(path), stat.st_mtime_ns, stat.st_size)
+    except (OSError, RuntimeError, ValueError) as exc:
         raise RobotError(f"{path}: cannot read URDF collision geometry: {exc}") from None
     names = list(full.names)
     missing = [n for n in arm_joint_names if n not in names]
