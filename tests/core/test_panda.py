@@ -75,6 +75,35 @@ def test_the_panda_collision_model_is_its_meshes_as_coal_bvhs():
     assert kinds == {"BVHModelOBBRSS"} and len(geometry.geometry.geometryObjects) == 11
 
 
+def test_a_new_finger_posture_reuses_the_parsed_urdf_and_an_edited_file_is_read_again(tmp_path):
+    from handoff_core.motion import collision
+
+    arm = [f"panda_joint{i}" for i in range(1, 8)]
+    urdf = tmp_path / "franka_panda" / "panda.urdf"
+    urdf.parent.mkdir()
+    (urdf.parent / "meshes").symlink_to(PANDA.parent / "meshes")
+    urdf.write_text(PANDA.read_text())
+    q = np.array([0.3, -0.5, 0.2, -2.0, 0.1, 1.6, 0.7])
+
+    def finger_position(opening: float) -> np.ndarray:
+        g = collision.load_arm_geometry(
+            urdf, arm, "panda_hand", {"panda_finger_joint1": opening}, ["panda_leftfinger"]
+        )
+        return g.placements(q)[g.links.index("panda_leftfinger")][:3, 3]
+
+    before = collision._urdf_collision_model.cache_info()
+    wide, narrow = finger_position(0.04), finger_position(0.01)
+    after = collision._urdf_collision_model.cache_info()
+    assert (after.misses - before.misses, after.hits - before.hits) == (1, 1)
+    assert np.linalg.norm(wide - narrow) == pytest.approx(0.03, abs=1e-9)  # the posture holds
+    # the file edited (the left finger's joint moved 5 mm along its axis): parsed again
+    text = urdf.read_text()
+    urdf.write_text(text.replace('xyz="0 0 0.0584"', 'xyz="0 0 0.0634"', 1))
+    moved = finger_position(0.04)
+    assert collision._urdf_collision_model.cache_info().misses - after.misses == 1
+    assert np.linalg.norm(moved - wide) == pytest.approx(0.005, abs=1e-9)
+
+
 PANDA_HAND = {"panda_finger_joint1", "panda_finger_joint2"}
 KG3 = {f"kg3_{f}_{p}_joint" for f in ("thumb", "index", "pinkie") for p in ("proximal", "distal")}
 

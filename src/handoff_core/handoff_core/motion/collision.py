@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import enum
 import functools
+import hashlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -157,15 +158,14 @@ class ArmGeometry:
 
 
 @functools.lru_cache(maxsize=8)
-def _urdf_collision_model(
-    path: str, mtime_ns: int, size: int
-) -> tuple[pin.Model, pin.GeometryModel]:
-    """The URDF's full model and collision geometry, parsed once per file version.
+def _urdf_collision_model(path: str, digest: str) -> tuple[pin.Model, pin.GeometryModel]:
+    """The URDF's full model and collision geometry, parsed once per file content.
 
     A new finger posture needs only `pin.buildReducedModel` (about 0.1 ms), not a parse
-    (about 1 s for the Panda with its visual meshes): the receiver's release sweep asks for
-    a few postures per candidate. The cached models are shared and never modified (the
-    reduction copies them). mtime_ns and size key the file's version.
+    (0.3 s for the Panda's collision meshes; 1 s when its visual meshes were read too): the
+    receiver's release sweep asks for a few postures per candidate. The cached models are
+    shared and never modified (the reduction copies them). digest: of the file's bytes, so
+    an edited file is read again.
     """
     # package://<name>/... mesh paths resolve beside the URDF (pybullet_data's robots)
     dirs = [str(Path(path).parent), str(Path(path).parent.parent)]
@@ -188,8 +188,8 @@ def load_arm_geometry(
     """
     path = Path(urdf_path)
     try:
-        stat = path.stat()
-        full, collision = _urdf_collision_model(str(path), stat.st_mtime_ns, stat.st_size)
+        digest = hashlib.sha1(path.read_bytes()).hexdigest()
+        full, collision = _urdf_collision_model(str(path), digest)
     except (OSError, RuntimeError, ValueError) as exc:
         raise RobotError(f"{path}: cannot read URDF collision geometry: {exc}") from None
     names = list(full.names)
