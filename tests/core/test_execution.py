@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from handoff_core.algorithm1 import plan_handoff
-from handoff_core.errors import PlanningError
+from handoff_core.errors import HandoffError, PlanningError
 from handoff_core.execution import (
     PHASES,
     ExecutionParams,
@@ -29,6 +29,7 @@ from handoff_core.execution import (
 )
 from handoff_core.execution.attached import HandModels, HandState
 from handoff_core.execution.cli import register
+from handoff_core.execution.executive import lift_heights
 from handoff_core.execution.final_pose import (
     axis_rotations,
     equivalent_poses,
@@ -154,6 +155,80 @@ def test_fingers_too_weak_fail_the_hander_grasp(cube_plan):
     assert r.phases[0].numbers["lift"] < 0.05
     assert r.X_WO_final[2, 3] - ex.X_WO_rest[2, 3] < 0.05
     assert not r.success and r.message
+
+
+class LiftCeiling:
+    """The executive's motion port, refusing the hander every palm target between
+    `ceiling` [m] and `lift_height` above where it first asked to lift from, as an arm
+    whose reach (or a wrist singularity) ends just below the full lift would."""
+
+    def __init__(self, inner, lift_height: float, ceiling: float) -> None:
+        self.inner, self.lift_height, self.ceiling = inner, lift_height, ceiling
+        self.start_z: float | None = None
+        self.refused: list[float] = []
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def plan(self, request):
+        from handoff_core.motion.types import MotionResult
+        from handoff_core.results import RejectionCode
+
+        if request.segment == "lift" and self.start_z is None:
+            self.start_z = float(request.target[2, 3]) - self.lift_height
+        if request.arm == "hander" and request.goal != "joints" and self.start_z is not None:
+            rise = float(request.target[2, 3]) - self.start_z
+            if self.ceiling < rise < self.lift_height + 1e-6:
+                self.refused.append(round(rise, 3))
+                return MotionResult(False, RejectionCode.NO_IK, "out of reach (test)")
+        return self.inner.plan(request)
+
+
+class StopsAtCarry:
+    """The in-process world, which ends the run (an error) as the carry begins."""
+
+    def __init__(self, world) -> None:
+        self._world = world
+
+    def __getattr__(self, name):
+        return getattr(self._world, name)
+
+    @property
+    def time(self) -> float:
+        return self._world.time
+
+    def begin_phase(self, name: str) -> None:
+        self._world.begin_phase(name)
+        if name == "carry":
+            raise HandoffError("stopped at the carry (test)")
+
+
+def test_lift_heights_step_down_to_just_above_the_lifted_check():
+    assert lift_heights(0.10, 0.5) == [0.10, 0.09, 0.08, 0.07, 0.06]
+    assert lift_heights(0.10, 0.95) == [0.10]  # nothing lower could pass the check
+    assert lift_heights(0.02, 0.5, step=0.005) == [0.02, 0.015]
+
+
+def test_a_lift_out_of_reach_lifts_as_high_as_the_arm_reaches(cube_plan):
+    """The full 10 cm lift (and 9, 8 cm) has no motion: the hander lifts the cube 7 cm
+    instead, and the cube is up, off the table, in its hand."""
+    from handoff_core.execution.ports import SimWorldPort
+
+    ex = HandoffExecutive("cube", params())
+    ex.planner = ceiling = LiftCeiling(ex.planner, ex.params.lift_height, 0.075)
+    world = SimWorldPort(ex.scene, ("hander", "receiver"), ex.params.sim, ex.obj)
+    try:
+        with pytest.raises(HandoffError, match="stopped at the carry"):
+            ex.run(cube_plan, StopsAtCarry(world))
+        risen = float(world.object_pose()[2, 3] - ex.X_WO_rest[2, 3])
+        on_table = world.object_on_table()
+    finally:
+        world.close()
+    assert ceiling.refused == [0.10, 0.09, 0.08]
+    grasp = ex.result.phases[0]
+    assert grasp.phase is Phase.HANDER_GRASP and grasp.success, grasp.message
+    assert grasp.numbers["lift_height"] == pytest.approx(0.07)
+    assert 0.06 < risen < 0.075 and not on_table
 
 
 def test_handoff_pose_out_of_the_receivers_reach(pick_only_plan, tmp_path):

@@ -13,8 +13,10 @@ by contact forces and friction only, and it is never teleported after the start.
    `choice.GraspChecks.presentable`; with `lookahead` first those whose planned receivers
    include one that can take and place it, `receivable`), fingers in the approach
    posture, transit and straight approach, pre-shape, close until stall, lift
-   `lift_height` straight up. Lifted when the object rose at least `min_lift_fraction`
-   of that, is off the table and touches the hand.
+   `lift_height` straight up (or, when that has no motion, as high as one of
+   `lift_heights` allows: the arm's reach or a wrist singularity can end just below
+   it). Lifted when the object rose at least `min_lift_fraction` of `lift_height`, is
+   off the table and touches the hand.
 2. Carry: the palm goes to X_WG = X_WO_handoff X_OG, X_OG being the object's pose in the
    palm measured in the simulator after the lift (so the object, not the palm, arrives
    at the scene's handoff pose), planned with the object attached to the hand and the
@@ -128,6 +130,20 @@ COLLISION_REASONS = frozenset(
 
 ProgressFn = Callable[[str, str], None]
 """(phase, text): a line of progress."""
+
+
+LIFT_STEP = 0.01
+"""How much lower [m] each further lift is tried when the full `lift_height` has no motion."""
+
+
+def lift_heights(lift_height: float, min_fraction: float, step: float = LIFT_STEP) -> list[float]:
+    """The lift heights [m] the hander tries in turn: `lift_height`, then `step` lower
+    each time, the lowest still `step` above `min_fraction` of `lift_height` (a lift any
+    lower could not pass the lifted check, the object rising a little less than the palm).
+    """
+    lowest = min_fraction * lift_height + step
+    n = max(int(np.floor((lift_height - lowest) / step + 1e-9)), 0)
+    return [round(lift_height - k * step, 9) for k in range(n + 1)]
 
 
 class PhaseFailedError(Exception):
@@ -516,25 +532,16 @@ class HandoffExecutive:
                 "the hander's fingers stalled without touching the object",
             )
         self.world.hold(HANDER)
-        # straight up with the object attached; the table it leaves is no obstacle
-        X_WG_up = self.world.palm_pose(HANDER)
-        X_WG_up[2, 3] += p.lift_height
-        hands = {HANDER: self._hand(HANDER, held=True)}
-        X_BU, state = self._X_B(HANDER, X_WG_up), self._state(with_object=False)
-        move = self._plan(
-            HANDER,
-            "cartesian",
-            X_BU,
-            state,
-            hands=hands,
-            segment="lift",
-            ignore=("table",),
-            **self._carry_scales(),
-        )
-        if move.code is RejectionCode.CARTESIAN_IK:  # e.g. near a wrist singularity: OMPL
-            move = self._plan(HANDER, "pose", X_BU, state, hands=hands, **self._carry_scales())
+        heights, refused = lift_heights(p.lift_height, p.min_lift_fraction), []
+        for height in heights:
+            move = self._lift_motion(height)
+            if move.success:
+                break
+            refused.append(move.message)
         if not move.success:
-            raise PhaseFailedError(HandoffFailure.NO_HANDER_MOTION, f"no lift: {move.message}")
+            lower = f" (nor any lower, down to {100 * heights[-1]:.0f} cm)" if heights[1:] else ""
+            raise PhaseFailedError(HandoffFailure.NO_HANDER_MOTION, f"no lift: {refused[0]}{lower}")
+        r.numbers["lift_height"] = height
         self._execute(HANDER, move.trajectory, "lift")
         self._wait(p.hold_time)
         lifted = float(self.world.object_pose()[2, 3] - self.X_WO_rest[2, 3])
@@ -548,6 +555,28 @@ class HandoffExecutive:
         self._check_held(HANDER, HandoffFailure.HANDER_GRASP_FAILED, "lift")
         self.world.set_airborne(True)
         self._finish(f"rank {grasp.rank} grasped and lifted {100 * lifted:.1f} cm")
+
+    def _lift_motion(self, height: float) -> MotionResult:
+        """The hander's palm `height` [m] straight up from where it holds the object, the
+        object attached and the table it leaves no obstacle; OMPL to that pose when the
+        straight path has no IK (e.g. near a wrist singularity)."""
+        X_WG_up = self.world.palm_pose(HANDER)
+        X_WG_up[2, 3] += height
+        hands = {HANDER: self._hand(HANDER, held=True)}
+        X_BU, state = self._X_B(HANDER, X_WG_up), self._state(with_object=False)
+        move = self._plan(
+            HANDER,
+            "cartesian",
+            X_BU,
+            state,
+            hands=hands,
+            segment="lift",
+            ignore=("table",),
+            **self._carry_scales(),
+        )
+        if move.code is RejectionCode.CARTESIAN_IK:
+            move = self._plan(HANDER, "pose", X_BU, state, hands=hands, **self._carry_scales())
+        return move
 
     def _plan_pick(
         self, grasp: RankedGrasp, attempts: list
