@@ -132,3 +132,35 @@ def test_the_jaco_and_the_panda_hand_over_in_a_plan(
     receivers = [r for g in doc["grasps"] for r in g["receivers"]]
     assert receivers, f"no receiving grasp in {scene}"
     assert set(receivers[0]["finger_joints"]) == receiver
+
+
+def test_the_panda_hands_the_cube_to_the_jaco_in_physics():
+    """`handoff execute --scene scenes/panda_to_jaco.yaml --object cube` at the demo's n:
+    the Franka hand picks the cube, presents it, the KG-3 takes it and places it; what is
+    checked is where the cube physically ends, on the table at the scene's final pose."""
+    import math
+
+    from handoff_core.execution import ExecutionParams, HandoffExecutive, HandoffFailure, Phase
+    from handoff_core.execution.final_pose import pose_error, symmetries
+
+    params = ExecutionParams(
+        seed=1,
+        n_hander=20_000,
+        n_receiver=20_000,
+        scene="scenes/panda_to_jaco.yaml",
+        replan_warm=True,
+        replan_ik=True,
+        placement="optimize",
+    )
+    executive = HandoffExecutive("cube", params)
+    assert executive.scene.arm("hander").gripper.name == "panda_hand.yaml"
+    assert executive.scene.arm("receiver").gripper.name == "kg3.yaml"
+    r = executive.run()
+    assert r.success and r.failure is HandoffFailure.NONE, r.message
+    assert set(executive.plan.grasps[r.hander_rank - 1].hander.finger_joint_names) == PANDA_HAND
+    assert np.linalg.norm(r.X_WO_final[:2, 3] - r.X_WO_target[:2, 3]) < 0.02
+    assert abs(r.X_WO_final[2, 3] - r.X_WO_target[2, 3]) < 0.003  # resting, not held above
+    assert pose_error(r.X_WO_final, r.X_WO_target, symmetries(executive.obj))[1] < math.radians(15)
+    assert sum(rec.robot_contact_steps for rec in r.phases) == 0  # the arms never touched
+    carry = r.phase(Phase.CARRY)
+    assert carry.hand_contacts["hander"] and not carry.hand_contacts["receiver"]
