@@ -84,3 +84,16 @@ def test_installed_package_finds_its_config_without_ros_environment(tmp_path: Pa
         [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
     )
     assert Path(out.stdout.strip()) == config
+
+
+def test_a_scene_is_found_by_its_bare_file_name_in_the_config_scenes():
+    from handoff_core.paths import config_path
+
+    by_name = load_scene("jaco_to_panda.yaml")  # issue 11's `--scene jaco_to_panda.yaml`
+    assert by_name.path == config_path("scenes/jaco_to_panda.yaml")
+    assert set(by_name.arms) == set(load_scene("scenes/jaco_to_panda.yaml").arms)
+    with pytest.raises(SceneError, match=r"no_such_scene\.yaml nor .*scenes/no_such_scene\.yaml"):
+        load_scene("no_such_scene.yaml")
+    with pytest.raises(SceneError, match="scene file not found") as refused:
+        load_scene("robots/no_such_scene.yaml")  # a path with a directory is taken as given
+    assert " nor " not in str(refused.value)

@@ -72,7 +72,11 @@ def _add_plan_arguments(parser: argparse.ArgumentParser) -> None:
         "--object", help="known object id or STL/OBJ/PLY mesh path (default: the scene's object)"
     )
     parser.add_argument("--mesh-scale", type=float, default=1.0, help="metres per mesh unit")
-    parser.add_argument("--scene", default=DEFAULT_SCENE, help="scene file (config-relative)")
+    parser.add_argument(
+        "--scene",
+        default=DEFAULT_SCENE,
+        help="scene file (config-relative; or a file name of config/scenes/)",
+    )
     parser.add_argument("--arm", default="hander", help="scene arm of the hander")
     integers = {  # option -> (default, help)
         "n_hander": (hander.n_iterations, "n_h"),

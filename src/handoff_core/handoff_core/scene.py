@@ -174,13 +174,27 @@ class Scene:
         return float(angle_between(g_h, g_r))
 
 
-def load_scene(path: str | Path = DEFAULT_SCENE) -> Scene:
-    """Read a scene file (relative paths resolve against the config directory)."""
+def scene_file(path: str | Path) -> tuple[Path, list[Path]]:
+    """The file of a scene and the files looked at: a path (absolute, or relative to the
+    config directory), or a bare file name of the config's scenes/ (`jaco_to_panda.yaml`
+    is `scenes/jaco_to_panda.yaml`) when no such file is in the config directory itself."""
     file = config_path(path)
+    bare = Path(path)
+    if file.is_file() or bare.is_absolute() or bare.parent != Path("."):
+        return file, [file]
+    in_scenes = config_path(Path("scenes") / bare)
+    return (in_scenes if in_scenes.is_file() else file), [file, in_scenes]
+
+
+def load_scene(path: str | Path = DEFAULT_SCENE) -> Scene:
+    """Read a scene file (relative paths resolve against the config directory; a bare
+    file name also against its scenes/, see `scene_file`)."""
+    file, looked_at = scene_file(path)
     try:
         data = yaml.safe_load(file.read_text())
     except FileNotFoundError as exc:
-        raise SceneError(f"scene file not found: {file}") from exc
+        where = " nor ".join(str(f) for f in looked_at)
+        raise SceneError(f"scene file not found: {where}") from exc
     except yaml.YAMLError as exc:
         raise SceneError(f"scene file {file} is not valid YAML: {exc}") from exc
     if not isinstance(data, dict):

@@ -38,7 +38,11 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument(
         "--n-hander", type=int, default=HANDER.n_iterations, help="annealing iterations n_h"
     )
-    p.add_argument("--scene", default=DEFAULT_SCENE, help="scene file (config-relative)")
+    p.add_argument(
+        "--scene",
+        default=DEFAULT_SCENE,
+        help="scene file (config-relative; or a file name of config/scenes/)",
+    )
     p.add_argument("--arm", default=defaults.arm, help="scene arm of the hander")
     add_sim_arguments(p, sim)
     p.add_argument("--mu-table", type=float, default=sim.mu_table, help="table-object friction")
