@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from stopping_world import StopsAtPhase
 
 from handoff_core.algorithm1 import plan_handoff
 from handoff_core.errors import HandoffError, PlanningError
@@ -184,25 +185,6 @@ class LiftCeiling:
         return self.inner.plan(request)
 
 
-class StopsAtCarry:
-    """The in-process world, which ends the run (an error) as the carry begins."""
-
-    def __init__(self, world) -> None:
-        self._world = world
-
-    def __getattr__(self, name):
-        return getattr(self._world, name)
-
-    @property
-    def time(self) -> float:
-        return self._world.time
-
-    def begin_phase(self, name: str) -> None:
-        self._world.begin_phase(name)
-        if name == "carry":
-            raise HandoffError("stopped at the carry (test)")
-
-
 def test_lift_heights_step_down_to_just_above_the_lifted_check():
     assert lift_heights(0.10, 0.5) == [0.10, 0.09, 0.08, 0.07, 0.06]
     assert lift_heights(0.10, 0.95) == [0.10]  # nothing lower could pass the check
@@ -219,7 +201,7 @@ def test_a_lift_out_of_reach_lifts_as_high_as_the_arm_reaches(cube_plan):
     world = SimWorldPort(ex.scene, ("hander", "receiver"), ex.params.sim, ex.obj)
     try:
         with pytest.raises(HandoffError, match="stopped at the carry"):
-            ex.run(cube_plan, StopsAtCarry(world))
+            ex.run(cube_plan, StopsAtPhase(world, "carry", "stopped at the carry (test)"))
         risen = float(world.object_pose()[2, 3] - ex.X_WO_rest[2, 3])
         on_table = world.object_on_table()
     finally:

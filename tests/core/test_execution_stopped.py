@@ -4,30 +4,14 @@ reports the phase it stopped in and the phases recorded until then, not "setup".
 from __future__ import annotations
 
 import pytest
+from stopping_world import StopsAtPhase
 
 from handoff_core.errors import HandoffError
 from handoff_core.execution import ExecutionParams, HandoffExecutive
 from handoff_core.execution.ports import SimWorldPort
 from handoff_core.results import HandoffPlan
 
-
-class DyingWorld:
-    """The in-process world, whose driver "dies" when phase `dies_in` begins."""
-
-    def __init__(self, world: SimWorldPort, dies_in: str) -> None:
-        self._world, self._dies_in = world, dies_in
-
-    def __getattr__(self, name):
-        return getattr(self._world, name)
-
-    @property
-    def time(self) -> float:
-        return self._world.time
-
-    def begin_phase(self, name: str) -> None:
-        self._world.begin_phase(name)
-        if name == self._dies_in:
-            raise HandoffError("the simulator driver (test): its server left the graph")
+DRIVER_DIED = "the simulator driver (test): its server left the graph"
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +29,7 @@ def test_stopped_in_a_phase_names_it_with_its_record(executive):
     try:
         plan = HandoffPlan(e.obj.name, [], True, {}, {})
         with pytest.raises(HandoffError, match="left the graph"):
-            e.run(plan, DyingWorld(world, "hander_grasp"))
+            e.run(plan, StopsAtPhase(world, "hander_grasp", DRIVER_DIED))
         phase, records = e.stopped("the simulator driver died")
     finally:
         world.close()
