@@ -533,8 +533,11 @@ class HandoffExecutive:
             )
         self.world.hold(HANDER)
         heights, refused = lift_heights(p.lift_height, p.min_lift_fraction), []
+        X_WG_held = self.world.palm_pose(HANDER)
+        hands = {HANDER: self._hand(HANDER, held=True)}
+        state = self._state(with_object=False)
         for height in heights:
-            move = self._lift_motion(height)
+            move = self._lift_motion(X_WG_held, height, hands, state)
             if move.success:
                 break
             refused.append(move.message)
@@ -556,14 +559,16 @@ class HandoffExecutive:
         self.world.set_airborne(True)
         self._finish(f"rank {grasp.rank} grasped and lifted {100 * lifted:.1f} cm")
 
-    def _lift_motion(self, height: float) -> MotionResult:
-        """The hander's palm `height` [m] straight up from where it holds the object, the
-        object attached and the table it leaves no obstacle; OMPL to that pose when the
-        straight path has no IK (e.g. near a wrist singularity)."""
-        X_WG_up = self.world.palm_pose(HANDER)
+    def _lift_motion(
+        self, X_WG_held: np.ndarray, height: float, hands: dict, state: WorldState
+    ) -> MotionResult:
+        """The hander's palm `height` [m] straight up from X_WG_held, where it holds the
+        object (`hands`: the object attached; `state`: the world without it, the table it
+        leaves no obstacle); OMPL to that pose when the straight path has no IK (e.g. near
+        a wrist singularity)."""
+        X_WG_up = X_WG_held.copy()
         X_WG_up[2, 3] += height
-        hands = {HANDER: self._hand(HANDER, held=True)}
-        X_BU, state = self._X_B(HANDER, X_WG_up), self._state(with_object=False)
+        X_BU = self._X_B(HANDER, X_WG_up)
         move = self._plan(
             HANDER,
             "cartesian",
