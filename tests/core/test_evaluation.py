@@ -19,25 +19,30 @@ import struct
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import pytest
 
 from handoff_core.cli import main
 from handoff_core.errors import PlanningError
-from handoff_core.evaluation import runner
+from handoff_core.evaluation import runner, trial
 from handoff_core.evaluation.methods import METHODS, method
 from handoff_core.evaluation.report import tables
-from handoff_core.evaluation.spec import EvaluationError, parse_ints, protocol
+from handoff_core.evaluation.spec import EvaluationError, TrialSpec, parse_ints, protocol
 from handoff_core.evaluation.stats import spearman_rho, wilson_interval
 from handoff_core.evaluation.store import ResultStore, trial_key
 from handoff_core.execution import ExecutionParams
 from handoff_core.params import HanderParams, ParameterError, ReceiverParams
+from handoff_core.scene import DEFAULT_SCENE
 
 OBJECTS, SEEDS, RANKS, METHOD_NAMES = ["cube", "sphere"], [1], [1, 2], ["thesis", "baseline"]
-BUDGET = {"n_hander": 2000, "k_hander": 6, "n_receiver": 2000, "k_receiver": 3}
-"""A small budget whose plans still give handoffs executed to the end."""
+BUDGET = {
+    "n_hander": 2000, "k_hander": 6, "n_receiver": 2000, "k_receiver": 3,
+    "replan": "on", "placement": "optimize",
+}  # fmt: skip
+"""A small budget whose plans still give handoffs executed to the end, executed with the
+CLI's default settings (those of `handoff execute`)."""
 ARGS = [
     "--objects", ",".join(OBJECTS), "--seeds", "1", "--ranks", "1-2",
     "--methods", ",".join(METHOD_NAMES), "--n-hander", "2000", "--k-hander", "6",
@@ -220,6 +225,39 @@ def test_wilson_and_spearman_by_hand() -> None:
     ]  # 3/3, 2/3, 1/3: success falls strictly with rank
     assert tables(records).rho("thesis") == pytest.approx(1.0)
     assert tables(records).worst_rank("thesis", "cube") == 3
+
+
+def test_execution_settings_reach_the_executive() -> None:
+    spec = protocol(["cube"], [1], [2], ["baseline"], **BUDGET)[0]
+    params = trial.execution_params(spec)
+    assert (params.replan_receivers, params.replan_warm, params.replan_ik) == (True, True, True)
+    assert (params.placement, params.rank, params.exact_rank) == ("optimize", 2, True)
+    cold = trial.execution_params(replace(spec, replan="off", placement="fixed"))
+    assert (cold.replan_receivers, cold.replan_warm, cold.placement) == (False, False, "fixed")
+    default = ExecutionParams()  # a spec's defaults are ExecutionParams()'s
+    params = trial.execution_params(TrialSpec(object="cube", method="thesis", seed=1, rank=1))
+    for name in ("replan_receivers", "replan_warm", "replan_ik", "placement"):
+        assert getattr(params, name) == getattr(default, name), name
+
+
+def test_a_directory_of_other_settings_is_not_resumed(tmp_path: Path, capsys) -> None:
+    """Trials stored with one re-plan mode are never taken for trials of another: the run
+    stops with exit 2 before any work; a record older than the settings counts as cold."""
+    out = tmp_path / "results"
+    store = ResultStore(out)
+    old = {"object": "cube", "method": "thesis", "seed": 1, "rank": 1, "success": True}
+    old.update(n_hander=2000, k_hander=6, n_receiver=2000, k_receiver=3, scene=DEFAULT_SCENE)
+    store.append(old)
+    argv = ["evaluate", *ARGS, "--objects", "cube", "--methods", "thesis", "--out", str(out)]
+    assert main([*argv, "--replan", "on"]) == 2
+    err = capsys.readouterr().err
+    assert "thesis cube seed 1 rank 1 with replan cold, not on" in err, err
+    assert list(store.records()) == [old]  # nothing lost, nothing added
+    spec = TrialSpec(object="cube", method="thesis", seed=1, rank=1, **BUDGET)
+    store.check_resumable([replace(spec, replan="cold", placement="fixed")])  # the same
+    with pytest.raises(EvaluationError, match="n_hander 2000, not 3000"):
+        store.check_resumable([replace(spec, replan="cold", placement="fixed", n_hander=3000)])
+    store.check_resumable([replace(spec, seed=2)])  # another trial: nothing to mix
 
 
 def test_method_parameters_and_validation() -> None:

@@ -69,6 +69,10 @@ EXECUTION = SimpleNamespace(
 """Defaults of `handoff_core.execution.params.ExecutionParams` (the evaluation's baseline:
 a cold re-plan of the receivers at the scene's fixed handoff pose)."""
 
+REPLAN_MODES = ("on", "cold", "off")
+"""How the receivers are found for the grasp as held (`handoff execute --replan`,
+`execution.params.replan_fields`)."""
+
 EXECUTE = SimpleNamespace(replan="on", placement="optimize")
 """The defaults of `handoff execute` that differ from `EXECUTION`: those of the
 handoff_executive node (config/handoff_executive.yaml: `replan_warm`, `replan_ik`,

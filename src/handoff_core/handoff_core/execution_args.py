@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import argparse
 
-from handoff_core.cli_defaults import DEFAULT_SCENE, EXECUTE, EXECUTION, SIM
+from handoff_core.cli_defaults import DEFAULT_SCENE, EXECUTE, EXECUTION, REPLAN_MODES, SIM
 from handoff_core.trial_cli import add_sim_arguments
 
 
@@ -41,7 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--replan",
-        choices=("on", "cold", "off"),
+        choices=REPLAN_MODES,
         help="on: re-plan the receivers on the held object, warm-started, with the "
         "receiver's IK in the search; cold: re-plan from scratch; off: the plan's "
         f"receivers (default {EXECUTE.replan}, as the handoff_executive node)",

@@ -3,15 +3,21 @@
     handoff evaluate [--objects ID|MESH,...] [--seeds 1,2,3] [--ranks 1-6]
                      [--methods thesis,baseline,...] [--scene F] [--workers 2]
                      [--cluster ADDRESS] [--out DIR] [--n-hander N] [--n-receiver N]
-                     [--k-hander K] [--k-receiver K] [--docs DIR] [--verbose] [--json]
+                     [--k-hander K] [--k-receiver K] [--replan {on,cold,off}]
+                     [--placement {optimize,fixed}] [--docs DIR] [--verbose] [--json]
 
 Runs the trials not yet in DIR/results.jsonl (a killed run resumes), then writes
 DIR/report.md and its figures (`report.write_report`; with `--docs`, the report goes to
 DOCS/evaluation.md and the figures to DOCS/figures/). Progress bar on stderr; one line
 per finished trial with --verbose; with --json stdout is exactly one JSON object (the
 summary). Exit status 0 when every trial ran (a failed handoff is a result), 1 when a
-trial ended in a harness error, 2 on bad input. Building the parser imports argparse-level
-modules only (the defaults come from `cli_defaults`); `cmd_evaluate` imports the rest.
+trial ended in a harness error, 2 on bad input (a directory holding the same trials
+run with other settings is bad input: two experiments are never mixed). Every method is
+executed by the same executive: `--replan on --placement optimize` (the default, those of
+`handoff execute` and the executive node) or `--replan cold --placement fixed`
+(`ExecutionParams()`, the settings of the committed protocol run before stop 22).
+Building the parser imports argparse-level modules only (the defaults come from
+`cli_defaults`); `cmd_evaluate` imports the rest.
 """
 
 from __future__ import annotations
@@ -20,7 +26,14 @@ import argparse
 import json
 import sys
 
-from handoff_core.cli_defaults import DEFAULT_SCENE, EXECUTION, KNOWN_OBJECT_IDS, METHOD_NAMES
+from handoff_core.cli_defaults import (
+    DEFAULT_SCENE,
+    EXECUTE,
+    EXECUTION,
+    KNOWN_OBJECT_IDS,
+    METHOD_NAMES,
+    REPLAN_MODES,
+)
 from handoff_core.errors import HandoffError
 
 DEFAULT_OUT = "evaluation"
@@ -44,6 +57,14 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--n-receiver", type=int, default=d.n_receiver, help="n_r")
     p.add_argument("--k-hander", type=int, default=d.k_hander, help="K_h")
     p.add_argument("--k-receiver", type=int, default=d.k_receiver, help="K_r")
+    p.add_argument(
+        "--replan", choices=REPLAN_MODES, default=EXECUTE.replan,
+        help=f"receivers for the grasp as held, every method (default {EXECUTE.replan})",
+    )  # fmt: skip
+    p.add_argument(
+        "--placement", choices=("optimize", "fixed"), default=EXECUTE.placement,
+        help=f"the handoff pose, every method (default {EXECUTE.placement})",
+    )  # fmt: skip
     p.add_argument("--docs", help="also write DOCS/evaluation.md and DOCS/figures/")
     p.add_argument("--no-report", action="store_true", help="only run the trials")
     p.add_argument("--verbose", action="store_true", help="one line per finished trial")
@@ -57,7 +78,7 @@ def specs_from(args: argparse.Namespace) -> list:
     """The trials the arguments ask for; EvaluationError (or HandoffError) on bad input."""
     from handoff_core.evaluation.methods import method
     from handoff_core.evaluation.spec import EvaluationError, parse_ints, parse_list, protocol
-    from handoff_core.execution.params import ExecutionParams
+    from handoff_core.execution.params import ExecutionParams, replan_fields
     from handoff_core.objects import load_object
     from handoff_core.scene import load_scene
 
@@ -73,6 +94,8 @@ def specs_from(args: argparse.Namespace) -> list:
         n_receiver=args.n_receiver,
         k_receiver=args.k_receiver,
         scene=args.scene,
+        replan=args.replan,
+        placement=args.placement,
     )
     load_scene(args.scene)
     for spec in objects:
@@ -87,6 +110,8 @@ def specs_from(args: argparse.Namespace) -> list:
             n_receiver=args.n_receiver,
             k_receiver=args.k_receiver,
             receiver_overrides=dict(m.receiver),
+            placement=args.placement,
+            **replan_fields(args.replan),
         ).validate()
     if args.workers < 1:
         raise EvaluationError(f"--workers must be >= 1, got {args.workers}")

@@ -27,6 +27,7 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
+from handoff_core.evaluation.spec import TrialSpec
 from handoff_core.evaluation.stats import spearman_rho, wilson_interval
 from handoff_core.evaluation.store import ResultStore
 from handoff_core.execution.codes import PHASES, HandoffFailure
@@ -193,6 +194,16 @@ def _phase_times(t: Tables) -> list[str]:
     return _table(["phase", "runs", "median wall s", "max wall s"], rows)
 
 
+def _settings(records: list[dict]) -> str:
+    """The re-plan modes and placements the trials were executed with (a record older than
+    these fields was executed with `TrialSpec`'s defaults)."""
+    seen = {
+        (r.get("replan", TrialSpec.replan), r.get("placement", TrialSpec.placement))
+        for r in records
+    }
+    return " and ".join(f"--replan {a} --placement {b}" for a, b in sorted(seen))
+
+
 def _run_lines(t: Tables, runs: list[dict]) -> list[str]:
     r0 = t.records[0]
     lines = [
@@ -203,6 +214,7 @@ def _run_lines(t: Tables, runs: list[dict]) -> list[str]:
         f"- Budget: n_h = {r0['n_hander']}, K_h = {r0['k_hander']}, n_r = {r0['n_receiver']}, "
         f"K_r = {r0['k_receiver']}; scene {r0['scene']}. Each (object, method, seed) is "
         "planned once; rank k executes the k-th hander grasp of that plan.",
+        f"- Executive: {_settings(t.records)}, for every method.",
     ]
     if t.left_out:
         lines.append(
@@ -402,7 +414,7 @@ def figures(t: Tables, directory: Path) -> list[Path]:
 def renders(t: Tables, store: ResultStore, directory: Path) -> dict[str, list[tuple[str, str]]]:
     """Rank 1 and the worst rank of every object (first method, first seed) as PNGs."""
     from handoff_core.evaluation.render import render_plan_file
-    from handoff_core.evaluation.spec import EvaluationError, TrialSpec
+    from handoff_core.evaluation.spec import EvaluationError
 
     out: dict[str, list[tuple[str, str]]] = {}
     if not t.methods:

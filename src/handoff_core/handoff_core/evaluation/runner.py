@@ -110,6 +110,7 @@ def run(
     """
     from tqdm import tqdm
 
+    store.check_resumable(specs)
     before = yardstick() if measure_yardstick else None
     started = time.time()
     start = time.perf_counter()

@@ -24,7 +24,10 @@ class EvaluationError(HandoffError):
 class TrialSpec:
     """One trial: execute the hander grasp of `rank` (1 = best) of the plan of
     (object, method, seed), planned with n_hander / k_hander / n_receiver / k_receiver
-    (n_h, K_h, n_r, K_r of Algorithm 1) in `scene`."""
+    (n_h, K_h, n_r, K_r of Algorithm 1) in `scene`, by the executive with `replan`
+    (`cli_defaults.REPLAN_MODES`) and `placement` ("optimize" or "fixed"). The
+    defaults are `ExecutionParams()`'s: a cold re-plan at the fixed handoff pose (the
+    settings of the trials recorded before these two fields existed)."""
 
     object: str
     method: str
@@ -35,6 +38,8 @@ class TrialSpec:
     n_receiver: int = ExecutionParams().n_receiver
     k_receiver: int = ExecutionParams().k_receiver
     scene: str = DEFAULT_SCENE
+    replan: str = "cold"
+    placement: str = ExecutionParams().placement
 
     @property
     def key(self) -> tuple[str, str, int, int]:
@@ -45,10 +50,21 @@ class TrialSpec:
     def group(self) -> tuple:
         """What the trials sharing one plan have in common (all but the rank)."""
         return (self.object, self.method, self.seed, self.n_hander, self.k_hander,
-                self.n_receiver, self.k_receiver, self.scene)  # fmt: skip
+                self.n_receiver, self.k_receiver, self.scene, self.replan,
+                self.placement)  # fmt: skip
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    def differences(self, record: dict) -> list[str]:
+        """The settings in which a stored trial `record` of the same key differs from this
+        spec ("n_hander 2000, not 70000"); a field the record lacks has its default."""
+        out = []
+        for name, value in self.to_dict().items():
+            stored = record.get(name, getattr(TrialSpec, name, None))
+            if stored != value:
+                out.append(f"{name} {stored}, not {value}")
+        return out
 
 
 def protocol(

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from handoff_core.evaluation.spec import EvaluationError, TrialSpec
@@ -57,6 +57,20 @@ class ResultStore:
     def done(self) -> set[tuple[str, str, int, int]]:
         """The keys of the trials already recorded."""
         return {trial_key(r) for r in self.records()}
+
+    def check_resumable(self, specs: Iterable[TrialSpec]) -> None:
+        """EvaluationError when a trial of `specs` is already stored with other settings
+        (budget, scene, re-plan or placement): resuming would mix two experiments."""
+        wanted = {s.key: s for s in specs}
+        for record in self.records():
+            spec = wanted.get(trial_key(record))
+            differences = [] if spec is None else spec.differences(record)
+            if differences:
+                o, m, seed, rank = spec.key
+                raise EvaluationError(
+                    f"{self.path} holds {m} {o} seed {seed} rank {rank} with "
+                    f"{', '.join(differences)}: give another --out for these settings"
+                )
 
     def append(self, record: dict) -> None:
         """Append one trial record as a line, flushed and synced to disk."""

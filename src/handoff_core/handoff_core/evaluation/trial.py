@@ -24,6 +24,7 @@ from handoff_core.evaluation.methods import method
 from handoff_core.evaluation.spec import TrialSpec
 from handoff_core.execution import ExecutionParams, Phase, run_handoff
 from handoff_core.execution.cli import stdout_to_stderr
+from handoff_core.execution.params import replan_fields
 from handoff_core.execution.records import _json_ready
 from handoff_core.hander_planner import HanderPlanner
 from handoff_core.objects import load_object
@@ -47,7 +48,8 @@ class PlannedGroup:
 
 def execution_params(spec: TrialSpec) -> ExecutionParams:
     """The executive's parameters of a trial: its budget and rank (exactly), one process,
-    the method's receiver parameters for the searches on the held object."""
+    its re-plan mode and placement, the method's receiver parameters for the searches on
+    the held object."""
     return ExecutionParams(
         seed=spec.seed,
         n_hander=spec.n_hander,
@@ -59,6 +61,8 @@ def execution_params(spec: TrialSpec) -> ExecutionParams:
         exact_rank=True,
         scene=spec.scene,
         receiver_overrides=dict(method(spec.method).receiver),
+        placement=spec.placement,
+        **replan_fields(spec.replan),
     )
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
+from handoff_core.cli_defaults import REPLAN_MODES
 from handoff_core.errors import PlanningError
 from handoff_core.motion.types import MotionParams
 from handoff_core.params import HanderParams, ReceiverParams
@@ -178,9 +179,6 @@ class ExecutionParams:
 
 RECEIVER_FIELDS_SET = frozenset({"n_iterations", "k", "pool", "seed", "target_angle"})
 """ReceiverParams fields the executive sets itself for a receiver search (no overrides)."""
-
-REPLAN_MODES = ("on", "cold", "off")
-"""How the receivers are found for the grasp as held (`handoff execute --replan`)."""
 
 
 def replan_fields(mode: str) -> dict[str, bool]:
