@@ -265,6 +265,7 @@ def test_method_parameters_and_validation() -> None:
     h = base.hander_params(n_iterations=100, k=2)
     assert (h.weights.k_c, h.weights.k_o, h.rank_by) == (0.0, 0.0, "q_h")
     assert h.weights.k_d == HanderParams().weights.k_d  # c_d, c_a kept
+    assert (h.hold_weight, method("no-weight-hold").hander_params().hold_weight) == (False, False)
     r = base.receiver_params(n_iterations=100, k=2)
     assert (r.weights.k_dg, r.weights.k_ag, r.hull_penalized, r.avoid_hander) == (
         0.0,

@@ -34,6 +34,7 @@ METHOD_NAMES = (
     "no-receiver-ranking",
     "no-hull-penalty",
     "no-pair-heuristics",
+    "no-weight-hold",
 )
 """The keys of `handoff_core.evaluation.methods.METHODS`, in its order."""
 

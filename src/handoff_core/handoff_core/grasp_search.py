@@ -189,21 +189,38 @@ def _subset(result: AnnealResult, keep: np.ndarray) -> AnnealResult:
     return replace(result, states=result.states[keep], costs=result.costs[keep])
 
 
-def score_grasp(grasp: GraspResult, gws: GwsParams, torque_scale: float) -> None:
-    """Set the GWS epsilon, volume (§3.2.3) and quality q of a closed grasp from its contacts.
+@dataclass(frozen=True)
+class HeldLoad:
+    """What the grasp must hold: `loads (L, 6)` wrenches (`weight_load.weight_loads`, one
+    per object orientation it is held in) with at most `grip_force` [N] of total normal
+    force, the gripper's rated grip."""
 
-    Fewer than two contacts leave epsilon = volume = 0. `torque_scale` [m] is the
-    object's characteristic length.
+    loads: np.ndarray
+    grip_force: float
+
+
+def score_grasp(
+    grasp: GraspResult, gws: GwsParams, torque_scale: float, held: HeldLoad | None = None
+) -> None:
+    """Set the GWS epsilon, volume (§3.2.3) and quality q of a closed grasp from its contacts,
+    and with `held` the total normal force `hold_force` [N] that holds its loads.
+
+    Fewer than two contacts leave epsilon = volume = 0 (and hold_force inf with `held`).
+    `torque_scale` [m] is the object's characteristic length.
     """
     contacts = grasp.contacts
+    loads = None if held is None else held.loads
+    grasp.hold_force = 0.0 if held is None else np.inf
     if len(contacts) >= 2:
         quality = grasp_quality(
             np.array([c.p_OC for c in contacts]),
             np.array([c.n_OC for c in contacts]),
             gws,
             torque_scale,
+            loads=loads,
         )
         grasp.epsilon, grasp.volume = quality.epsilon, quality.volume
+        grasp.hold_force = quality.hold_force
     grasp.quality = float(normalized_quality(grasp.epsilon, grasp.volume, gws))
 
 
@@ -222,6 +239,18 @@ def force_closure(grasp: GraspResult) -> Rejection | None:
     )
 
 
+def holds_load(grasp: GraspResult, held: HeldLoad) -> Rejection | None:
+    """CANNOT_HOLD_WEIGHT when the scored grasp needs more than the grip force to hold its
+    loads (the object's weight: it would turn or slide out of the fingers as it rises)."""
+    if grasp.hold_force <= held.grip_force:
+        return None
+    return Rejection(
+        RejectionCode.CANNOT_HOLD_WEIGHT,
+        f"needs {grasp.hold_force:.0f} N of grip to hold the object's weight, the gripper "
+        f"gives {held.grip_force:.0f} N",
+    )
+
+
 def close_and_score(
     closer: FingerCloser,
     obj: GraspObject,
@@ -235,6 +264,7 @@ def close_and_score(
     arm: ArmSolver | None = None,
     arm_joint_names: Sequence[str] = (),
     checks: Sequence[Check] = (),
+    held: HeldLoad | None = None,
 ) -> ScoredGrasps:
     """Close, score and check `pre_grasps` (states of `space` and costs, best first) until `k` pass.
 
@@ -242,8 +272,9 @@ def close_and_score(
     the receiver passes `obstacles.ObjectWithObstacle`) and the table top `table_O`
     (n_O, h) in O; retreats are measured against `obj`. `arm` gives each candidate
     its arm joints (None: no arm, every candidate counts as reachable); `checks`
-    run in order, then (GWS scored) the force-closure test; the first failing one
-    rejects the candidate (a candidate rejected by a check keeps epsilon = 0).
+    run in order, then (GWS scored) the force-closure test and, with `held`, the load
+    test (`holds_load`); the first failing one rejects the candidate (a candidate
+    rejected by a check keeps epsilon = 0).
     """
     gripper = closer.gripper
     X_all, a_all = space.to_grasps(pre_grasps.states)
@@ -272,8 +303,10 @@ def close_and_score(
         depth = float(closed.penetration[0])
         rejection = next((r for check in checks if (r := check(i, grasp, depth))), None)
         if rejection is None:  # only candidates that pass the checks pay for the GWS
-            score_grasp(grasp, gws, obj.characteristic_length)
+            score_grasp(grasp, gws, obj.characteristic_length, held)
             rejection = force_closure(grasp)
+            if rejection is None and held is not None:
+                rejection = holds_load(grasp, held)
         if rejection is None:
             out.accepted.append(grasp)
         else:

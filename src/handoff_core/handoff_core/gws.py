@@ -12,6 +12,12 @@ GWS = convex hull of all edge wrenches in R^6. epsilon is the radius of the larg
 origin-centred ball inside it (0 if the origin is not strictly inside), the magnitude
 of the weakest disturbance wrench the grasp resists per newton of total normal force;
 volume is its 6D volume. The thesis ranks the top-K grasps by epsilon + volume.
+
+A load wrench w_L the contacts must apply (the object's weight: `weight_load`) is held
+with a total normal force of at least F_L = 1 / lambda*, lambda* the largest lambda with
+lambda w_L inside the GWS: over the facets a_k . x + b_k <= 0, lambda* = min over
+a_k . w_L > 0 of -b_k / (a_k . w_L). `hold_force` is the largest F_L of the loads [N]
+(inf without force closure), which a gripper holds when it is at most its grip force.
 """
 
 from __future__ import annotations
@@ -43,10 +49,13 @@ class GwsParams:
 
 @dataclass(frozen=True)
 class GwsQuality:
-    """epsilon: Ferrari-Canny L1 quality [-, wrench units per N]; volume: GWS 6D volume."""
+    """epsilon: Ferrari-Canny L1 quality [-, wrench units per N]; volume: GWS 6D volume;
+    hold_force: the total normal force [N] the contacts need to apply every load given
+    to `grasp_quality` (0 without loads, inf when they cannot)."""
 
     epsilon: float
     volume: float
+    hold_force: float = 0.0
 
 
 def grasp_quality(
@@ -55,6 +64,7 @@ def grasp_quality(
     params: GwsParams | None = None,
     torque_scale: float | None = None,
     p_OCenter: np.ndarray | None = None,
+    loads: np.ndarray | None = None,
 ) -> GwsQuality:
     """epsilon and volume of the grasp wrench space of contacts `p_OC (n, 3)` [m].
 
@@ -62,7 +72,9 @@ def grasp_quality(
     (the direction of the normal force on the object; normalised here). `torque_scale`
     [m] (else `params.torque_scale`) divides the torques; `p_OCenter (3,)` is the torque
     origin, default O's origin. Degenerate grasps (too few contacts, wrenches not
-    spanning R^6, qhull failure) give zeros. Raises ValueError for malformed input.
+    spanning R^6, qhull failure) give zeros. `loads (L, 6)`: wrenches [N, N m /
+    torque_scale] about `p_OCenter` the contacts must apply; their `hold_force`.
+    Raises ValueError for malformed input.
     """
     params = GwsParams() if params is None else params
     p = np.asarray(p_OC, dtype=float)
@@ -81,10 +93,13 @@ def grasp_quality(
     center = np.zeros(3) if p_OCenter is None else np.asarray(p_OCenter, dtype=float)
     if center.shape != (3,) or not np.isfinite(center).all():
         raise ValueError(f"p_OCenter must be a finite (3,) point, got {center.shape}")
+    loads = np.zeros((0, 6)) if loads is None else np.atleast_2d(np.asarray(loads, dtype=float))
+    if loads.ndim != 2 or loads.shape[1] != 6 or not np.isfinite(loads).all():
+        raise ValueError(f"loads must be finite (L, 6) wrenches, got shape {loads.shape}")
     if len(p) == 0:
-        return GwsQuality(0.0, 0.0)
+        return GwsQuality(0.0, 0.0, np.inf if len(loads) else 0.0)
     wrenches = contact_wrenches(p - center, n / norms[:, None], params.mu, params.cone_edges, scale)
-    return _hull_quality(wrenches)
+    return _hull_quality(wrenches, loads)
 
 
 def contact_wrenches(
@@ -129,23 +144,41 @@ def _tangent_basis(p: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return t1, np.cross(n, t1)
 
 
-def _hull_quality(w: np.ndarray) -> GwsQuality:
-    """epsilon and volume of conv(w) for wrenches `w (k, 6)`; zeros if it is not 6D."""
+def _hull_quality(w: np.ndarray, loads: np.ndarray) -> GwsQuality:
+    """epsilon, volume and hold force of conv(w) for wrenches `w (k, 6)` and `loads (L, 6)`;
+    zeros (hold force inf) if it is not 6D."""
     from scipy.spatial import ConvexHull, QhullError  # here: importing scipy takes 0.3 s
 
+    degenerate = GwsQuality(0.0, 0.0, np.inf if len(loads) else 0.0)
     if len(w) < 7:
-        return GwsQuality(0.0, 0.0)
+        return degenerate
     spread = np.linalg.svd(w - w.mean(axis=0), compute_uv=False)
     if spread[-1] <= 1e-9 * max(spread[0], 1e-300):
-        return GwsQuality(0.0, 0.0)
+        return degenerate
     try:
         hull = ConvexHull(w)
     except (QhullError, ValueError):
-        return GwsQuality(0.0, 0.0)
+        return degenerate
     # facets: normal . x + offset <= 0 inside, unit normals, so -offset = origin distance
     distance = -hull.equations[:, -1].max()
     epsilon = float(distance) if distance > 1e-12 else 0.0
-    return GwsQuality(epsilon, float(hull.volume))
+    return GwsQuality(epsilon, float(hull.volume), _hold_force(hull.equations, loads, epsilon))
+
+
+def _hold_force(equations: np.ndarray, loads: np.ndarray, epsilon: float) -> float:
+    """max over the loads of 1 / lambda* (module docstring) [N]; inf without force closure."""
+    if len(loads) == 0:
+        return 0.0
+    if epsilon <= 0.0:
+        return np.inf
+    a, b = equations[:, :-1], equations[:, -1]
+    worst = 0.0
+    for w_L in loads:
+        along = a @ w_L
+        out = along > 0.0
+        if out.any():  # the force needed is w_L's extent relative to the hull's
+            worst = max(worst, float(np.max(along[out] / -b[out])))
+    return worst
 
 
 def _check_scale(scale: float) -> None:

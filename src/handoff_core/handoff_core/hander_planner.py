@@ -20,10 +20,13 @@
    (PENETRATES_OBJECT), has no IK solution (NO_IK), at the pick or, with
    `handoff_ik`, at the handoff pose for its closed palm pose X_OG (NO_IK, "at the
    handoff pose"; counted in `stats["handoff_ik_rejected"]`), or no force closure
-   (NO_FORCE_CLOSURE) is rejected with that code and the next pre-grasp by cost
-   takes its place. When fewer than K_h pass, restarts of the annealing supply more
-   distinct pre-grasps (`grasp_search.search_until_k`); a plan still short of K_h says
-   why in `HandoffPlan.shortfall`.
+   (NO_FORCE_CLOSURE), or (`HanderParams.hold_weight`) needs more than the gripper's
+   grip force to hold the object's weight at the pick or the handoff pose
+   (CANNOT_HOLD_WEIGHT, `weight_load`: the lift the thesis left to its raters) is
+   rejected with that code and the next pre-grasp by cost takes its place. When fewer
+   than K_h pass, restarts of the annealing supply more distinct pre-grasps
+   (`grasp_search.search_until_k`); a plan still short of K_h says why in
+   `HandoffPlan.shortfall`.
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ from handoff_core.closing import ClosingParams, FingerCloser
 from handoff_core.cost_models import HanderCostModel
 from handoff_core.errors import PlanningError
 from handoff_core.grasp_search import (
+    HeldLoad,
     Rejection,
     ScoredGrasps,
     close_and_score,
@@ -54,6 +58,7 @@ from handoff_core.progress import ProgressFn
 from handoff_core.results import GraspResult, HandoffPlan, RankedGrasp, RejectionCode
 from handoff_core.scene import Scene, Table
 from handoff_core.transforms import invert_pose
+from handoff_core.weight_load import object_weight, weight_loads
 
 HANDOFF_IK_STREAM = 1
 """Random stream of the handoff IK (numpy seed (seed, 1)): the pick IK keeps its own."""
@@ -119,6 +124,19 @@ class HanderPlanner:
         back = self.arm.ik(X_BP, at.q, restarts=params.ik_restarts, rng=rng)
         return at.q if back.success else None
 
+    def held_load(
+        self, obj: GraspObject, X_BO: np.ndarray, params: HanderParams
+    ) -> HeldLoad | None:
+        """The object's weight at the pick (`X_BO`) and at the handoff pose, with the
+        gripper's grip force (`HanderParams.hold_weight`; None when off)."""
+        if not params.hold_weight:
+            return None
+        poses = [X_BO] + ([] if self.X_BO_handoff is None else [self.X_BO_handoff])
+        R_WOs = np.array([(self.X_WB @ X)[:3, :3] for X in poses])
+        weight = object_weight(obj, params.object_density)
+        loads = weight_loads(weight, R_WOs, obj.characteristic_length)
+        return HeldLoad(loads, float(self.gripper.grip_force))
+
     def table_in_object(self, X_BO: np.ndarray) -> tuple[np.ndarray, float] | None:
         """The table top plane (n_O, h) in the object frame."""
         if self.table is None:
@@ -146,6 +164,7 @@ class HanderPlanner:
                 "frame is out of the arm's reach: no IK-feasible grasp can exist"
             )
         table_O = self.table_in_object(X_BO)
+        held = self.held_load(obj, X_BO, params)
         space = GraspStateSpace.for_grasp(obj, self.gripper)
         cost = HanderCostModel(
             obj, self.gripper, space, params.weights, params.vertex_k, table_O,
@@ -252,6 +271,7 @@ class HanderPlanner:
                 arm=None if self.arm is None else arm_joints,
                 arm_joint_names=[] if self.arm is None else list(self.arm.joint_names),
                 checks=checks,
+                held=held,
             )
             n_closed += scored.n_closed
             timing["closing_and_gws"] += time.perf_counter() - t

@@ -27,6 +27,9 @@ from handoff_core.quality import HULL_PENALTY
 BACKENDS = ("compiled", "numpy")
 """Implementations of the annealer's costs (`cost_models.BACKENDS`)."""
 RANK_KEYS = ("Q_p", "q_h")
+OBJECT_DENSITY = 500.0
+"""kg/m^3: the objects' density, the planner's and the simulator's
+(`sim.bodies.DEFAULT_DENSITY`): packed cardboard or softwood (pine 350-550 kg/m^3)."""
 """Keys Algorithm 1 step 7 can rank the hander grasps by (`HanderParams.rank_by`)."""
 
 
@@ -159,6 +162,11 @@ class HanderParams(SearchParams):
       the release, `ExecutionParams.retreat_distance`; 0: not checked), in the avoid-list
       check and in the final filter; False: the IK at the pick alone, as in the thesis
       (§3.2.2).
+    - `hold_weight`: a closed grasp must hold the object's weight, at the pick and (when
+      the planner knows it) at the handoff pose, with at most the gripper's rated
+      `grip_force` of total normal force (`weight_load`; CANNOT_HOLD_WEIGHT otherwise),
+      the object filled at `object_density` [kg/m^3] (the simulator's default); False:
+      the thesis' GWS re-rank alone.
     """
 
     ik_check_interval: int = 500
@@ -167,6 +175,8 @@ class HanderParams(SearchParams):
     rank_by: str = "Q_p"
     handoff_ik: bool = True
     handoff_retreat: float = 0.08
+    hold_weight: bool = True
+    object_density: float = OBJECT_DENSITY
 
     def validate(self) -> None:
         """`SearchParams.validate`, `rank_by` one of `RANK_KEYS`, `handoff_ik` a boolean."""
@@ -175,9 +185,15 @@ class HanderParams(SearchParams):
             raise ParameterError(
                 "rank_by", f"rank_by must be one of {', '.join(RANK_KEYS)}, got {self.rank_by!r}"
             )
-        if not isinstance(self.handoff_ik, bool):
+        for name in ("handoff_ik", "hold_weight"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParameterError(
+                    name, f"{name} must be True or False, got {getattr(self, name)!r}"
+                )
+        if not (math.isfinite(self.object_density) and self.object_density > 0):
             raise ParameterError(
-                "handoff_ik", f"handoff_ik must be True or False, got {self.handoff_ik!r}"
+                "object_density",
+                f"object_density must be > 0 kg/m^3, got {self.object_density!r}",
             )
 
 

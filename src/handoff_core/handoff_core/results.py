@@ -34,6 +34,7 @@ class RejectionCode(enum.IntEnum):
     NO_FORCE_CLOSURE = 3
     COLLISION_WITH_HANDER = 4
     NO_CANDIDATE = 5
+    CANNOT_HOLD_WEIGHT = 6
     # motion planning
     GOAL_COLLISION = 10
     START_COLLISION = 11
@@ -69,6 +70,7 @@ class GraspResult:
     epsilon: float = 0.0
     volume: float = 0.0
     quality: float = 0.0
+    hold_force: float = 0.0
     ik_feasible: bool = False
     arm_joint_names: list[str] = field(default_factory=list)
     q_arm: np.ndarray | None = None
@@ -92,6 +94,7 @@ class GraspResult:
             "epsilon": float(self.epsilon),
             "volume": float(self.volume),
             "quality": float(self.quality),
+            "hold_force": float(self.hold_force) if np.isfinite(self.hold_force) else None,
             "ik_feasible": bool(self.ik_feasible),
             "joints": [] if self.q_arm is None else [float(v) for v in self.q_arm],
             "eigengrasp_amplitudes": [float(v) for v in self.amplitudes],

@@ -54,13 +54,18 @@ METHODS: dict[str, Method] = {
         Method(
             "thesis",
             "Algorithm 1 as built: hander ranked by Q_p (eq 3.10), hander IK at the pick "
-            "and at the handoff pose",
+            "and at the handoff pose, grasps that cannot hold the object's weight refused",
         ),
         Method(
             "baseline",
             "Ciocarlie et al. [11]: contact energy only (k_c = k_o = 0), ranked by q_h; "
             "receivers planned on the object alone, in GWS order",
-            hander={"weights": _CONTACT_ONLY, "rank_by": "q_h", "handoff_ik": False},
+            hander={
+                "weights": _CONTACT_ONLY,
+                "rank_by": "q_h",
+                "handoff_ik": False,
+                "hold_weight": False,
+            },
             receiver={
                 "weights": replace(_CONTACT_ONLY, k_dg=0.0, k_ag=0.0),
                 "hull_penalized": False,
@@ -81,6 +86,12 @@ METHODS: dict[str, Method] = {
             "no-pair-heuristics",
             "Algorithm 1 without the pair terms c_dg, c_ag (k_dg = k_ag = 0, eq 3.6)",
             receiver={"weights": HeuristicWeights(k_dg=0.0, k_ag=0.0)},
+        ),
+        Method(
+            "no-weight-hold",
+            "Algorithm 1 without the weight check (HanderParams.hold_weight False): the "
+            "thesis' GWS re-rank alone",
+            hander={"hold_weight": False},
         ),
     )
 }

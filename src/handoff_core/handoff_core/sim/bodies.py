@@ -23,12 +23,14 @@ import trimesh
 
 from handoff_core.errors import ObjectError
 from handoff_core.objects import GraspObject
+from handoff_core.params import OBJECT_DENSITY
 from handoff_core.transforms import invert_pose, make_pose, matrix_to_quat, quat_to_matrix
 
 MAX_HULL_VERTICES = 256
 
-DEFAULT_DENSITY = 500.0
-"""Object density [kg/m^3]: a packed cardboard box or softwood (pine 350-550 kg/m^3).
+DEFAULT_DENSITY = OBJECT_DENSITY
+"""Object density [kg/m^3]: a packed cardboard box or softwood (pine 350-550 kg/m^3), the
+one the hander planner's weight check assumes (`params.OBJECT_DENSITY`).
 
 The Table 5.1 objects then weigh 0.12 kg (sphere) to 0.55 kg (large box), well within
 the KG-3 payload figure in the gripper description.
