@@ -16,6 +16,8 @@
     ik_check_interval: 500        # §3.2.2
     gws_mu: 0.5                   # Coulomb friction of the GWS cones
     gws_cone_edges: 8
+    hold_weight: true             # refuse grasps the grip force cannot lift the object with
+    object_density: 500.0         # kg/m^3, for the object's weight
     progress_period: 1.0          # s between progress log lines
     # Algorithm 1 steps 3-7 (PlanHandoff.evaluate_pairs): receiver services, round-robin;
     # relative names resolve in the hander's namespace (receiver_1/evaluate_receiver_grasps)

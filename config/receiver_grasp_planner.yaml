@@ -18,3 +18,4 @@
     gws_mu: 0.5
     gws_cone_edges: 8
     min_rim_margin: 0.0        # [m]; e.g. 0.005: refuse receivers with a pad on an edge
+    place_clear: true          # refuse receivers whose hand is under the object where it is set down

@@ -69,6 +69,20 @@ PARAMETERS = [
         "the pick, in the avoid-list check and the final filter (false: at the pick only, "
         "as in the thesis §3.2.2).",
     ),
+    ParameterSpec(
+        "hold_weight",
+        HanderParams().hold_weight,
+        "Refuse grasps that need more than the gripper's grip force to hold the object's "
+        "weight at the pick and the handoff pose (CANNOT_HOLD_WEIGHT; "
+        "handoff_core.weight_load).",
+    ),
+    ParameterSpec(
+        "object_density",
+        HanderParams().object_density,
+        "Density of the object [kg/m^3] for its weight (hold_weight).",
+        1.0,
+        30_000.0,
+    ),
     ParameterSpec("progress_period", 1.0, "Seconds between progress log lines.", 0.0, 3600.0),
     ParameterSpec(
         "receiver_services",
@@ -143,7 +157,11 @@ class HanderGraspPlannerNode(Node):
         if request.seed >= 0:
             kwargs["seed"] = request.seed
         params = HanderParams(
-            **kwargs, weights=parameters.weights_from(p, WEIGHTS), handoff_ik=p["handoff_ik"]
+            **kwargs,
+            weights=parameters.weights_from(p, WEIGHTS),
+            handoff_ik=p["handoff_ik"],
+            hold_weight=p["hold_weight"],
+            object_density=p["object_density"],
         )
         try:
             params.validate()

@@ -63,6 +63,13 @@ PARAMETERS = [
         nan_allowed=True,
     ),
     *parameters.weight_specs(WEIGHTS),
+    ParameterSpec(
+        "place_clear",
+        ReceiverParams().place_clear,
+        "Refuse receiving grasps whose hand is under the object where the scene sets it "
+        "down (final.X_WO or a pose equivalent under the object's symmetries): in the "
+        "annealing and after closing (CANNOT_PLACE; handoff_core.place_clearance).",
+    ),
     *parameters.mesh_policy_specs(),
     ParameterSpec(
         "deadline",
@@ -84,7 +91,9 @@ class ReceiverGraspPlannerNode(Node):
         self._scene = load_scene(p["scene"])
         placement = self._scene.arm(p["arm"])
         gripper_file = config_path(p["gripper"]) if p["gripper"] else placement.gripper
-        self._planner = ReceiverPlanner(load_gripper(gripper_file))
+        self._planner = ReceiverPlanner(
+            load_gripper(gripper_file), R_WO_final=self._scene.X_WO_final
+        )
         load_kernels(self)
         self._arm_name = p["arm"]
         self._arm_model: ArmModel | None = None
@@ -134,7 +143,9 @@ class ReceiverGraspPlannerNode(Node):
         kwargs = parameters.search_values(p, ROLE, SEARCH)
         kwargs.update({f: v for f, v in overrides.items() if v is not None})
         weights = parameters.weights_from(p, WEIGHTS)
-        params = ReceiverParams(**kwargs, weights=weights, target_angle=angle)
+        params = ReceiverParams(
+            **kwargs, weights=weights, target_angle=angle, place_clear=p["place_clear"]
+        )
         try:
             params.validate()
         except ParameterError as exc:

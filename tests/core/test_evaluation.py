@@ -273,6 +273,7 @@ def test_method_parameters_and_validation() -> None:
         False,
         False,
     )
+    assert r.place_clear is False
     assert method("thesis").hander_params() == HanderParams()  # the thesis changes nothing
     assert list(METHODS)[:2] == ["thesis", "baseline"]
     with pytest.raises(EvaluationError, match="unknown method"):

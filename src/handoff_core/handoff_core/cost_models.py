@@ -33,6 +33,7 @@ from handoff_core.heuristics import HeuristicWeights, hander_cost, receiver_cost
 from handoff_core.objects import ClosestPoints, GraspObject
 from handoff_core.obstacles import HanderObstacle
 from handoff_core.params import BACKENDS
+from handoff_core.place_clearance import placeable
 from handoff_core.transforms import rotate_vectors, transform_points
 
 
@@ -246,7 +247,9 @@ class ReceiverCostModel(HanderCostModel):
     gripper is within `clearance` [m] of the other (receiver samples vs the
     hander's primitives and the hander's samples vs the receiver's primitives);
     with `avoid_hander` False only the object counts (the pair terms of C_r remain,
-    weighted by k_dg, k_ag). `target_angle` is G of eq 3.8 [rad]; `weights` and
+    weighted by k_dg, k_ag); with `place_planes` (`place_clearance.place_planes`) a
+    state whose samples are below every one of them (a finger under the object where
+    it is set down) is infeasible too. `target_angle` is G of eq 3.8 [rad]; `weights` and
     `vertex_k` as for C_h.
     """
 
@@ -263,11 +266,13 @@ class ReceiverCostModel(HanderCostModel):
         clearance: float,
         backend: str = "compiled",
         avoid_hander: bool = True,
+        place_planes: np.ndarray | None = None,
     ) -> None:
         super().__init__(obj, gripper, space, weights, vertex_k, backend=backend)
         self.hander, self.target_angle = hander, float(target_angle)
         self.clearance = float(clearance)
         self.avoid_hander = bool(avoid_hander)
+        self.place_planes = place_planes
         self.n_feasible = 0  # feasible states evaluated so far
 
     def collides(self, X_OG: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -285,6 +290,10 @@ class ReceiverCostModel(HanderCostModel):
             p_O = transform_points(X_OG, self.gripper.surface_points(q))  # (B, ns, 3)
             bad = np.zeros(p_O.shape[0], dtype=bool)
             self.mark_inside_object(p_O, bad)
+        if self.place_planes is not None:
+            ok = np.flatnonzero(~bad)
+            if ok.size:
+                bad[ok] = ~placeable(p_O[ok], self.place_planes)
         if not self.avoid_hander:  # the object alone (`ReceiverParams.avoid_hander`)
             return bad
         ns = p_O.shape[1]

@@ -222,6 +222,12 @@ class ReceiverParams(SearchParams):
       its GWS, and the next pre-grasp by cost is closed (0: no grasp is refused). A pad
       on an edge slides off it as the object moves in the hander's compliant fingers
       while the receiver closes.
+    - `place_clear`: when the planner knows where the object is set down (the scene's
+      `final.X_WO`, `ReceiverPlanner.R_WO_final`), a receiving grasp must leave the
+      object placeable: its hand above the table at that orientation or one equivalent
+      to it (`place_clearance`), in the annealing (pre-grasp posture) and after
+      closing (closed and release postures, CANNOT_PLACE); False: not checked (the
+      baseline: Ciocarlie et al.'s planner knows nothing of the place).
     """
 
     pool: int = 24
@@ -234,11 +240,12 @@ class ReceiverParams(SearchParams):
     hull_penalized: bool = True
     avoid_hander: bool = True
     min_rim_margin: float = 0.0
+    place_clear: bool = True
 
     def validate(self) -> None:
         """`SearchParams.validate`, and the switches booleans."""
         super().validate()
-        for name in ("hull_penalized", "avoid_hander"):
+        for name in ("hull_penalized", "avoid_hander", "place_clear"):
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(
                     name, f"{name} must be True or False, got {getattr(self, name)!r}"

@@ -73,6 +73,7 @@ from handoff_core.hull import hulls_intersect
 from handoff_core.objects import GraspObject
 from handoff_core.obstacles import HanderObstacle, ObjectWithObstacle, ReceiverCloser
 from handoff_core.params import ReceiverParams
+from handoff_core.place_clearance import place_planes, placeable_postures
 from handoff_core.progress import ProgressFn
 from handoff_core.quality import receiver_pair_quality
 from handoff_core.ranking import mean_receiver_quality, rank_pairs
@@ -201,15 +202,30 @@ def check_hander_grasp(grasp: GraspResult, gripper: GripperModel) -> tuple[np.nd
 class ReceiverPlanner:
     """Receiving grasps for one gripper; build once, call `evaluate` per hander grasp."""
 
-    def __init__(self, gripper: GripperModel, closing: ClosingParams | None = None) -> None:
+    def __init__(
+        self,
+        gripper: GripperModel,
+        closing: ClosingParams | None = None,
+        R_WO_final: np.ndarray | None = None,
+    ) -> None:
         self.gripper = gripper
         self.closer = ReceiverCloser(gripper, closing)
+        self.R_WO_final = None if R_WO_final is None else np.asarray(R_WO_final)[:3, :3]
         self._dense_cache: dict[float, list[np.ndarray]] = {}
 
     @classmethod
     def from_scene(cls, scene: Scene, arm_name: str = "receiver") -> ReceiverPlanner:
-        """The planner for the gripper of a scene arm (no arm model: no IK for the receiver)."""
-        return cls(load_gripper(scene.arm(arm_name).gripper))
+        """The planner for the gripper of a scene arm (no arm model: no IK for the
+        receiver), with the orientation the scene sets the object down at (`final.X_WO`)."""
+        final = scene.X_WO_final
+        return cls(load_gripper(scene.arm(arm_name).gripper), R_WO_final=final)
+
+    def place_planes(self, obj: GraspObject, params: ReceiverParams) -> np.ndarray | None:
+        """The table planes of `obj` at its final orientations (`place_clearance`), or None
+        when the place is not checked (`params.place_clear`) or not known."""
+        if not params.place_clear or self.R_WO_final is None:
+            return None
+        return place_planes(obj, self.R_WO_final)
 
     def _dense(self, gripper: GripperModel, spacing: float) -> list[np.ndarray]:
         if gripper is self.gripper:
@@ -287,6 +303,7 @@ class ReceiverPlanner:
             clearance=params.clearance,
             backend=params.backend,
             avoid_hander=params.avoid_hander,
+            place_planes=self.place_planes(obj, params),
         )
         initial = None if warm_start else initial_states(cost, params.n_chains, params.seed)
         if warm_start:
@@ -453,6 +470,29 @@ class ReceiverPlanner:
                 f"collision with the hander gripper ({1e3 * depth:.1f} mm deep)",
             )
 
+        planes = self.place_planes(obj, params)
+        place_checks = []
+        if planes is not None:
+            a_all = space.to_grasps(pre_grasps.states)[1]
+
+            def can_place(i: int, grasp: GraspResult, _depth: float) -> Rejection | None:
+                """CANNOT_PLACE: the closed hand, or the hand opened to release the object,
+                below the table at every final orientation (`place_clearance`)."""
+                q_closed = grasp.q_fingers
+                q_release = self.gripper.more_open(q_closed, self.gripper.joint_positions(a_all[i]))
+                p_Os = [
+                    transform_points(grasp.X_OG, self.gripper.surface_points(q))
+                    for q in (q_closed, q_release)
+                ]
+                if placeable_postures(p_Os, planes):
+                    return None
+                return Rejection(
+                    RejectionCode.CANNOT_PLACE,
+                    "the hand is under the object at every final orientation: it cannot set "
+                    "the object down",
+                )
+
+            place_checks = [can_place]
         if not params.avoid_hander:  # planned on the object alone (the baseline)
             return close_and_score(
                 self.closer,
@@ -461,7 +501,7 @@ class ReceiverPlanner:
                 space,
                 params.k,
                 params.gws,
-                checks=[*ik_checks, *rim_checks],
+                checks=[*ik_checks, *place_checks, *rim_checks],
                 **reach,
             )
         return close_and_score(
@@ -472,6 +512,6 @@ class ReceiverPlanner:
             params.k,
             params.gws,
             body=ObjectWithObstacle(obj, hander),
-            checks=[*ik_checks, clear_of_hander, *rim_checks],
+            checks=[*ik_checks, *place_checks, clear_of_hander, *rim_checks],
             **reach,
         )

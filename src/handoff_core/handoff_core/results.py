@@ -35,6 +35,7 @@ class RejectionCode(enum.IntEnum):
     COLLISION_WITH_HANDER = 4
     NO_CANDIDATE = 5
     CANNOT_HOLD_WEIGHT = 6
+    CANNOT_PLACE = 7
     # motion planning
     GOAL_COLLISION = 10
     START_COLLISION = 11

@@ -70,6 +70,7 @@ METHODS: dict[str, Method] = {
                 "weights": replace(_CONTACT_ONLY, k_dg=0.0, k_ag=0.0),
                 "hull_penalized": False,
                 "avoid_hander": False,
+                "place_clear": False,
             },
         ),
         Method(
