@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from handoff_core import annealing_block as ab
 from handoff_core import annealing_kernels as ak
 from handoff_core.errors import PlanningError
 from handoff_core.progress import ProgressFn
@@ -322,6 +323,15 @@ class _Archive:
         return self.states.copy(), self.costs.copy()
 
 
+def _fused_args(cost_fn: CostFn, feasible_fn: FeasibleFn | None) -> tuple | None:
+    """The arguments of `annealing_block.hander_steps` for this cost and feasibility test,
+    or None when they are not the compiled hander cost model's own (step-by-step loop)."""
+    fused_args = getattr(cost_fn, "fused_args", None)
+    if fused_args is None or feasible_fn != getattr(cost_fn, "feasible", None):
+        return None
+    return fused_args()
+
+
 def _evaluate(cost_fn: CostFn, states: np.ndarray) -> np.ndarray:
     costs = np.asarray(cost_fn(states), dtype=float)
     if costs.shape != (states.shape[0],):
@@ -488,45 +498,71 @@ def anneal(
     moved_all = np.zeros(B, dtype=bool)
     tested_all = np.zeros(B, dtype=np.int64)
     hit_all = np.zeros(B, dtype=np.int64)
-    for step in range(1, n_steps + 1):
-        nb = min(B, n_iterations - n_eval)
-        # eqs 3.11 and 3.12 (the uniforms are drawn for every chain, jumped or not)
-        u = rng.random((2, nb, D))
-        proposals = np.empty((nb, D))
-        jumped, moved, tested = jumped_all[:nb], moved_all[:nb], tested_all[:nb]
-        ak.propose(
-            states, steps, nb, inv_D, t0_gen, c_gen, t0_acc, c_acc, u, periodic_mask,
-            pending, jump_states, proposals, T_acc, jumped,
-        )  # fmt: skip
-        c_raw = np.array(cost_fn(proposals), dtype=float)
-        if c_raw.shape != (nb,):
-            raise PlanningError(f"cost function must return shape ({nb},), got {c_raw.shape}")
-        n_eval += nb
-        c_new = np.empty(nb)
-        # eq 3.13; a nan cost counts as +inf, a jumped chain always moves
-        m = ak.accept_step(
-            costs[:nb], c_raw, T_acc[:nb], rng.random(nb), jumped, c_new, moved, tested
-        )
-        if feasible_fn is not None:
-            c_offer = np.empty(nb)
-            ok = np.zeros(0, dtype=bool)
-            if m:
-                ok = np.array(_feasible(feasible_fn, proposals[tested[:m]]), dtype=bool)
-            ak.screen(tested[:m], ok, jumped, c_new, moved, c_offer)
-        else:
-            c_offer = c_new
-        best = min(best, ak.apply_moves(states[:nb], costs[:nb], proposals, c_new, moved, c_offer))
-        archive.offer(proposals, c_offer)
-        hist_eval[step], hist_best[step] = n_eval, best
-
+    fused = _fused_args(cost_fn, feasible_fn)
+    block_proposals, block_offers = np.empty((B, D)), np.empty(B)
+    step = 1
+    while step <= n_steps:
         n_avoid = avoid.n
-        if n_avoid:
-            n_hit = ak.hits(
-                states[:nb], moved, jumped, periodic_mask, avoid.emb, n_avoid,
-                avoid_r2, hit_all,
+        n_hit = 0
+        if fused is not None:  # the steps up to the next one Python has work at
+            status, step, n_eval, best, archive._n_buf, n_hit, nb = ab.hander_steps(
+                rng, step, n_steps, n_eval, n_iterations,
+                next_check if check_fn is not None else n_iterations,
+                next_tenth if progress is not None else 11,
+                states, costs, steps, inv_D, t0_gen, c_gen, t0_acc, c_acc, periodic_mask,
+                pending, jump_states, T_acc, jumped_all, moved_all, tested_all, hit_all,
+                avoid.emb, n_avoid, avoid_r2, archive._buf_states, archive._buf_costs,
+                archive._n_buf, archive._threshold, hist_eval, hist_best, best,
+                block_proposals, block_offers, *fused,
             )  # fmt: skip
-            for b in hit_all[:n_hit].tolist():
-                jump(b)
+            if status == ab.MERGE:  # the step's offer, merging the full buffer first
+                archive.offer(block_proposals[:nb], block_offers[:nb])
+                hist_eval[step], hist_best[step] = n_eval, best
+                if n_avoid:
+                    n_hit = ak.hits(
+                        states[:nb], moved_all[:nb], jumped_all[:nb], periodic_mask,
+                        avoid.emb, n_avoid, avoid_r2, hit_all,
+                    )  # fmt: skip
+        else:
+            nb = min(B, n_iterations - n_eval)
+            # eqs 3.11 and 3.12 (the uniforms are drawn for every chain, jumped or not)
+            u = rng.random((2, nb, D))
+            proposals = np.empty((nb, D))
+            jumped, moved, tested = jumped_all[:nb], moved_all[:nb], tested_all[:nb]
+            ak.propose(
+                states, steps, nb, inv_D, t0_gen, c_gen, t0_acc, c_acc, u, periodic_mask,
+                pending, jump_states, proposals, T_acc, jumped,
+            )  # fmt: skip
+            c_raw = np.array(cost_fn(proposals), dtype=float)
+            if c_raw.shape != (nb,):
+                raise PlanningError(f"cost function must return shape ({nb},), got {c_raw.shape}")
+            n_eval += nb
+            c_new = np.empty(nb)
+            # eq 3.13; a nan cost counts as +inf, a jumped chain always moves
+            m = ak.accept_step(
+                costs[:nb], c_raw, T_acc[:nb], rng.random(nb), jumped, c_new, moved, tested
+            )
+            if feasible_fn is not None:
+                c_offer = np.empty(nb)
+                ok = np.zeros(0, dtype=bool)
+                if m:
+                    ok = np.array(_feasible(feasible_fn, proposals[tested[:m]]), dtype=bool)
+                ak.screen(tested[:m], ok, jumped, c_new, moved, c_offer)
+            else:
+                c_offer = c_new
+            best = min(
+                best, ak.apply_moves(states[:nb], costs[:nb], proposals, c_new, moved, c_offer)
+            )
+            archive.offer(proposals, c_offer)
+            hist_eval[step], hist_best[step] = n_eval, best
+            if n_avoid:
+                n_hit = ak.hits(
+                    states[:nb], moved, jumped, periodic_mask, avoid.emb, n_avoid,
+                    avoid_r2, hit_all,
+                )  # fmt: skip
+
+        for b in hit_all[:n_hit].tolist():
+            jump(b)
         if check_fn is not None:
             while n_eval >= next_check:
                 next_check += check_interval
@@ -547,6 +583,7 @@ def anneal(
                 next_tenth += 1
             next_report = time.monotonic() + PROGRESS_PERIOD
             progress(stage, n_eval / n_iterations, best)
+        step += 1
 
     if progress is not None and next_tenth <= 10:
         progress(stage, 1.0, best)

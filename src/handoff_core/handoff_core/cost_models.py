@@ -143,6 +143,18 @@ class HanderCostModel:
         self._last = (s.copy(), X_OG, a, q)
         return X_OG, a, q, (p_OC, n_OC)
 
+    def fused_args(self) -> tuple | None:
+        """(pose, cost, collision) arguments of the compiled annealing loop
+        (`annealing_block.hander_steps`) for this exact model with the compiled backend;
+        None for the numpy backend and for subclasses (their cost or test differ)."""
+        if type(self) is not HanderCostModel or self.backend != "compiled":
+            return None
+        cost = (*self._shape_args, self._vertices, self.vertex_k, self._pairs,
+                self._weights, *self._vertex_grid)  # fmt: skip
+        collision = (*self._surface_args, *self._table_args, *self._shape_args,
+                     *self._inside_args)  # fmt: skip
+        return self._pose_args, cost, collision
+
     def contacts_in_object(self, X_OG: np.ndarray, q: np.ndarray):
         """Virtual contacts `p_OC`, `n_OC` `(B, nc, 3)` in O."""
         p_GC, n_GC = self.gripper.virtual_contacts(q)

@@ -697,6 +697,9 @@ def warm() -> None:
     from handoff_core import annealing_kernels  # the annealer's steps (annealing.anneal)
 
     annealing_kernels.warm()
+    from handoff_core import annealing_block  # the hander's steps in one loop
+
+    annealing_block.warm()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,112 @@
+"""The hander annealing's batch steps in one compiled loop (numba), thesis §3.6 and §3.2.2.
+
+`annealing.anneal` runs a batch step as a dozen calls from Python: the uniforms, the
+proposals (eqs 3.11-3.12), the cost (eq 3.1), the acceptance (eq 3.13), the lazy
+collision test, the chains' updates, the archive's buffer and the avoid list's query.
+Between two IK checks (every `check_interval` evaluations, about 16 steps of 32 chains)
+nothing in a step needs Python, so `hander_steps` runs those steps as one call: the
+same kernels (`annealing_kernels`, `kernels`) in the same order, the uniforms drawn from
+the run's own numpy Generator inside the loop (numba draws from its bit generator the
+numbers numpy's `random` would), so a seed gives bit for bit the run of the step-by-step
+loop (tests/core/test_annealing_block.py).
+
+A call stops after the step at which Python has work: a chain moved into the avoid
+list (`HITS`: it must jump, which may call the IK), an IK check or a tenth of the budget
+is due (`DUE`), the budget is spent (`DUE`), or the archive's buffer cannot take the
+step's candidates (`MERGE`: the step stops before its `offer`, whose rows and costs are
+in `proposals` and `c_offer`). The cost is the hander's (`cost_models.HanderCostModel`
+with the compiled backend: `fused_args`); other cost models take the step-by-step loop.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from handoff_core import annealing_kernels as ak
+from handoff_core import kernels
+
+DUE, HITS, MERGE = 0, 1, 2
+"""Why `hander_steps` returned (module docstring)."""
+
+
+@njit(cache=True)
+def hander_steps(
+    rng, step, n_steps, n_eval, n_iterations, stop_eval, next_tenth,
+    states, costs, steps, inv_D, t0_gen, c_gen, t0_acc, c_acc, periodic,
+    pending, jump_states, T_acc, jumped_all, moved_all, tested_all, hit_all,
+    avoid_emb, n_avoid, avoid_r2, buf_states, buf_costs, n_buf, threshold,
+    hist_eval, hist_best, best, proposals_out, c_offer_out,
+    pose_args, cost_args, collision_args,
+):  # fmt: skip
+    """Batch steps `step`, `step` + 1, ... (at most up to `n_steps`) of the hander's
+    annealing; returns (status, last step done, n_eval, best, n_buf, n_hit, its nb).
+
+    `stop_eval`: stop once n_eval reaches it (the next IK check; n_iterations without
+    one); `next_tenth`: stop once 10 n_eval reaches next_tenth n_iterations (progress).
+    The arrays are `anneal`'s, updated in place; `hit_all[:n_hit]` are the chains that
+    moved into the avoid list at the last step.
+    """
+    B, D = states.shape
+    while True:
+        nb = min(B, n_iterations - n_eval)
+        u = rng.random((2, nb, D))
+        proposals = np.empty((nb, D))
+        jumped, moved, tested = jumped_all[:nb], moved_all[:nb], tested_all[:nb]
+        ak.propose(
+            states, steps, nb, inv_D, t0_gen, c_gen, t0_acc, c_acc, u, periodic,
+            pending, jump_states, proposals, T_acc, jumped,
+        )  # fmt: skip
+        X_OG, q, p_OC, n_OC = kernels.grasp_contacts(proposals, *pose_args)
+        c_raw = kernels.hander_costs(p_OC, n_OC, *cost_args)[0]
+        n_eval += nb
+        c_new = np.empty(nb)
+        m = ak.accept_step(
+            costs[:nb], c_raw, T_acc[:nb], rng.random(nb), jumped, c_new, moved, tested
+        )
+        rows = tested[:m]
+        X_sub = np.empty((m, 4, 4))
+        q_sub = np.empty((m, q.shape[1]))
+        for i in range(m):
+            X_sub[i] = X_OG[rows[i]]
+            q_sub[i] = q[rows[i]]
+        ok = ~kernels.collisions(X_sub, q_sub, *collision_args)
+        c_offer = np.empty(nb)
+        ak.screen(rows, ok, jumped, c_new, moved, c_offer)
+        best = min(best, ak.apply_moves(states[:nb], costs[:nb], proposals, c_new, moved, c_offer))
+        filled = ak.offer(buf_states, buf_costs, n_buf, proposals, c_offer, threshold)
+        if filled < 0:
+            proposals_out[:nb] = proposals
+            c_offer_out[:nb] = c_offer
+            return MERGE, step, n_eval, best, n_buf, 0, nb
+        n_buf = filled
+        hist_eval[step], hist_best[step] = n_eval, best
+        n_hit = 0
+        if n_avoid:
+            n_hit = ak.hits(
+                states[:nb], moved, jumped, periodic, avoid_emb, n_avoid, avoid_r2, hit_all
+            )
+        if n_hit:
+            return HITS, step, n_eval, best, n_buf, n_hit, nb
+        if step >= n_steps or n_eval >= stop_eval or 10 * n_eval >= next_tenth * n_iterations:
+            return DUE, step, n_eval, best, n_buf, 0, nb
+        step += 1
+
+
+def warm() -> None:
+    """Compile `hander_steps` into numba's cache: a short annealing of the KG-3 on the
+    cube (its argument types are those of every hander cost model: shape kinds, tables
+    and vertex grids differ in values, not types)."""
+    from handoff_core.annealing import anneal
+    from handoff_core.cost_models import HanderCostModel
+    from handoff_core.grasp_state import GraspStateSpace
+    from handoff_core.gripper import load_gripper
+    from handoff_core.heuristics import HeuristicWeights
+    from handoff_core.objects import load_object
+    from handoff_core.paths import config_path
+
+    obj, gripper = load_object("cube"), load_gripper(config_path("grippers/kg3.yaml"))
+    space = GraspStateSpace.for_grasp(obj, gripper)
+    cost = HanderCostModel(obj, gripper, space, HeuristicWeights(), 8, (np.eye(3)[2], -0.05))
+    anneal(cost, space.dimension, n_iterations=96, seed=0, periodic=space.periodic,
+           feasible_fn=cost.feasible, check_fn=lambda s: True, check_interval=32)  # fmt: skip

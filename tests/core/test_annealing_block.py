@@ -1,0 +1,108 @@
+"""handoff_core.annealing_block: the hander annealing's steps in one compiled loop give
+bit for bit the run of the step-by-step loop (states, costs, history, avoid list, checks
+and jumps), through every way a block ends: an IK check, a chain in the avoid list (its
+jump), a full archive buffer and a tenth of the budget."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from handoff_core import annealing
+from handoff_core import annealing_block as ab
+from handoff_core.annealing import anneal
+from handoff_core.cost_models import HanderCostModel
+from handoff_core.grasp_state import GraspStateSpace
+from handoff_core.gripper import load_gripper
+from handoff_core.heuristics import HeuristicWeights
+from handoff_core.objects import load_object
+from handoff_core.paths import config_path
+
+
+@pytest.fixture(scope="module")
+def cost() -> HanderCostModel:
+    obj, gripper = load_object("small_cylinder"), load_gripper(config_path("grippers/kg3.yaml"))
+    space = GraspStateSpace.for_grasp(obj, gripper)
+    table_O = (np.array([0.0, 0.0, 1.0]), -0.0325)  # the cylinder standing on the table
+    return HanderCostModel(obj, gripper, space, HeuristicWeights(), 8, table_O)
+
+
+def run(
+    cost: HanderCostModel, fused: bool, seed: int, progress: list, n_chains: int, checked: bool
+) -> annealing.AnnealResult:
+    """24,000 evaluations; with the check, a wide avoid radius (chains run into the avoid
+    list)."""
+
+    def reachable(s: np.ndarray) -> bool:  # an IK check that refuses a slice of the box
+        return bool(s[0] < 0.6)
+
+    return anneal(
+        cost,
+        cost.space.dimension,
+        n_iterations=24_000,
+        seed=seed,
+        check_fn=reachable if checked else None,
+        check_interval=300,
+        avoid_radius=0.5,
+        n_chains=n_chains,
+        keep=8,
+        periodic=cost.space.periodic,
+        feasible_fn=cost.feasible if fused else (lambda s: cost.feasible(s)),
+        progress=lambda stage, fraction, best: progress.append((fraction, best)),
+    )
+
+
+@pytest.mark.parametrize(
+    "seed, n_chains, checked, ways_out",
+    [(1, 32, True, {ab.DUE, ab.HITS}), (4, 256, True, {ab.DUE, ab.HITS}),
+     (2, 32, False, {ab.DUE, ab.MERGE})],
+)  # fmt: skip
+def test_the_compiled_loop_is_the_step_by_step_loop(
+    cost, seed, n_chains, checked, ways_out, monkeypatch
+):
+    if not checked:  # no avoid list, no merges on its growth: a small buffer fills up
+
+        class SmallBuffer(annealing._Archive):
+            def __init__(self, D, capacity, radius, buffer, avoid, avoid_radius):
+                super().__init__(D, capacity, radius, 2 * n_chains, avoid, avoid_radius)
+
+        monkeypatch.setattr(annealing, "_Archive", SmallBuffer)
+
+    statuses: list[int] = []
+    steps = ab.hander_steps
+
+    def counted(*args):
+        out = steps(*args)
+        statuses.append(out[0])
+        return out
+
+    monkeypatch.setattr(ab, "hander_steps", counted)
+    fused_progress: list = []
+    fused = run(cost, True, seed, fused_progress, n_chains, checked)
+    assert set(statuses) == ways_out  # found by trying seeds
+    calls = len(statuses)
+    plain_progress: list = []
+    plain = run(cost, False, seed, plain_progress, n_chains, checked)
+    assert len(statuses) == calls  # the wrapped feasibility test took the plain loop
+    assert fused.n_evaluations == plain.n_evaluations == 24_000
+    np.testing.assert_array_equal(fused.states, plain.states)
+    np.testing.assert_array_equal(fused.costs, plain.costs)
+    np.testing.assert_array_equal(fused.history_evaluations, plain.history_evaluations)
+    np.testing.assert_array_equal(fused.history_best, plain.history_best)
+    np.testing.assert_array_equal(fused.avoid_list, plain.avoid_list)
+    assert (fused.n_checks, fused.n_jumps) == (plain.n_checks, plain.n_jumps)
+    assert (fused.avoid_list.shape[0] > 0) == checked and (fused.n_jumps > 0) == checked
+    # progress at every tenth (and by the clock), the same best cost at the same point
+    assert len(fused_progress) >= 10 and fused_progress[-1] == plain_progress[-1]
+    assert fused_progress[-1] == (1.0, fused.history_best[-1])
+    plain_at = dict(plain_progress)
+    assert all(plain_at[f] == best for f, best in fused_progress if f in plain_at)
+
+
+def test_other_cost_models_take_the_step_by_step_loop(cost):
+    assert cost.fused_args() is not None
+    assert annealing._fused_args(cost, lambda s: cost.feasible(s)) is None
+    numpy = HanderCostModel(
+        cost.obj, cost.gripper, cost.space, cost.weights, 8, cost.table_O, backend="numpy"
+    )
+    assert numpy.fused_args() is None
