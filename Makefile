@@ -43,8 +43,10 @@ soak: setup
 demo: setup
 	$(ENV) ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST python -m handoff_bringup.handoff_demo
 
+# `make bench BENCH="hander ik"` runs only those sections (python -m benchmarks --help).
+BENCH ?=
 bench: setup
-	$(ENV) python -m benchmarks
+	$(ENV) python -m benchmarks $(BENCH)
 
 # The full protocol of thesis Chapter 5 (6 objects x ranks 1-6 x seeds 1-3, thesis and
 # baseline: 216 executed handoffs), then Figs 5.1-5.3 (annealing traces of 6 objects x

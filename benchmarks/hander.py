@@ -10,6 +10,9 @@
   grasps found (K honoured: 6 of 6, or the shortfall).
 - Batched chains against one chain at the same evaluation budget: the best
   heuristic cost reached, so quality is not traded for speed unseen.
+- The annealing loop alone (cost, collisions, acceptance, archive; no IK) at n_h =
+  70,000: the compiled block loop (`annealing_block`) against the step-by-step loop in
+  the same process, alternated, median of `RUNS`, and whether both gave the same run.
 """
 
 from __future__ import annotations
@@ -150,11 +153,41 @@ def chains(scene, object_ids=("cube", "large_cylinder"), seeds=(0, 1, 2)) -> Non
             )
 
 
+def loops(scene) -> None:
+    print(
+        f"annealing loop at n_h = {N_H} (no IK checks): compiled block against step by step, "
+        f"alternated, median of {RUNS}"
+    )
+    print(f"{'object':>22} {'block [s]':>9} {'steps [s]':>9} {'ratio':>6} {'same run':>8}")
+    gripper = HanderPlanner.from_scene(scene).gripper
+    for obj in bench_objects():
+        table = scene.table.top_plane_in(scene.arm("hander").X_WB @ object_pose(scene, obj))
+        space = GraspStateSpace.for_grasp(obj, gripper)
+        cost = HanderCostModel(obj, gripper, space, HeuristicWeights(), 8, table)
+        times: dict[bool, list[float]] = {True: [], False: []}
+        results = {}
+        for _ in range(RUNS):
+            for fused in (True, False):
+                start = time.perf_counter()
+                results[fused] = anneal(
+                    cost, space.dimension, n_iterations=N_H, seed=0, keep=12,
+                    periodic=space.periodic,
+                    feasible_fn=cost.feasible if fused else (lambda s, c=cost: c.feasible(s)),
+                )  # fmt: skip
+                times[fused].append(time.perf_counter() - start)
+        same = np.array_equal(results[True].states, results[False].states) and np.array_equal(
+            results[True].history_best, results[False].history_best
+        )
+        block, steps = statistics.median(times[True]), statistics.median(times[False])
+        print(f"{obj.name:>22} {block:>9.3f} {steps:>9.3f} {steps / block:>5.2f}x {same!s:>8}")
+
+
 def main() -> None:
     scale = print_yardstick()
     scene = load_scene()
     planner = HanderPlanner.from_scene(scene)
     plans(planner, scene, scale)
+    loops(scene)
     chains(scene)
     print_yardstick()
 
