@@ -201,6 +201,22 @@ def test_render_two_views_per_pair(smoke: Smoke, tmp_path: Path, capsys) -> None
     assert "no rank [99]" in capsys.readouterr().err
     # the report embeds a render of rank 1 (and of the worst rank when it is not 1)
     assert (smoke.out / "figures" / "evaluation_pair_cube_rank1.png").is_file()
+    # an earlier run's render of a rank the report no longer embeds goes; the renders of
+    # an object whose plan file is not there (another run's) stay
+    figures = tmp_path / "docs" / "figures"
+    figures.mkdir(parents=True)
+    stale, other = (
+        figures / "evaluation_pair_cube_rank9.png",
+        figures / "evaluation_pair_x_rank1.png",
+    )
+    stale.write_bytes(b"old"), other.write_bytes(b"other")
+    assert main(["report", "--results", str(smoke.out), "--docs", str(tmp_path / "docs")]) == 0
+    assert not stale.exists() and other.read_bytes() == b"other"
+    assert (figures / "evaluation_pair_cube_rank1.png").is_file()
+    embedded = re.findall(
+        r"figures/(evaluation_pair_\w+\.png)", (tmp_path / "docs" / "evaluation.md").read_text()
+    )
+    assert embedded and all((figures / name).is_file() for name in embedded)
 
 
 def test_wilson_and_spearman_by_hand() -> None:

@@ -412,7 +412,9 @@ def figures(t: Tables, directory: Path) -> list[Path]:
 
 
 def renders(t: Tables, store: ResultStore, directory: Path) -> dict[str, list[tuple[str, str]]]:
-    """Rank 1 and the worst rank of every object (first method, first seed) as PNGs."""
+    """Rank 1 and the worst rank of every object (first method, first seed) as PNGs; an
+    object's other renders in `directory` (an earlier run's worst rank) are removed, those
+    of objects without a plan file kept."""
     from handoff_core.evaluation.render import render_plan_file
     from handoff_core.evaluation.spec import EvaluationError
 
@@ -439,6 +441,10 @@ def renders(t: Tables, store: ResultStore, directory: Path) -> dict[str, list[tu
             except EvaluationError:  # the plan has no grasp of that rank: nothing to draw
                 continue
             images.append((f"{label} ({rank})" if label != "rank 1" else label, name))
+        drawn = {name for _, name in images}
+        for stale in directory.glob(f"evaluation_pair_{Path(o).stem}_rank*.png"):
+            if stale.name not in drawn:  # an earlier run's worst rank, no longer embedded
+                stale.unlink()
         if images:
             out[o] = images
     return out
