@@ -6,8 +6,8 @@ signs), R = P with P a signed permutation matrix, det P = +1; R is a symmetry wh
 maps the mesh's vertex set onto itself, every R p_OV within `tolerance` [m] of a vertex
 (O is at the bounding-box centre, so rotations about it keep the object in place). The
 Table 5.1 cube has all 24; a box with three different sides the 4 half turns; the
-n-gon prisms (cylinders) those of their n-gon that are axis turns; the icosphere the 4
-half turns its mesh has; a generic mesh only the identity. The executive's final pose
+n-gon prisms (cylinders) those of their n-gon that are axis turns (8 for Table 5.1's);
+the icosphere the 12 its mesh has; a generic mesh only the identity. The executive's final pose
 (`execution.final_pose`) and the receiver's place check (`place_clearance`) use them.
 """
 
@@ -35,12 +35,12 @@ def axis_rotations() -> list[np.ndarray]:
 
 
 def symmetries(obj: GraspObject, tolerance: float = 1e-5) -> list[np.ndarray]:
-    """Rotations R (3, 3) among `axis_rotations` with R V = V for the vertex set V of obj."""
+    """Rotations R (3, 3) among `axis_rotations` with R V = V for the vertex set V of obj:
+    each rotated vertex within `tolerance` [m] of a vertex, by the object's nearest-vertex
+    query (`GraspObject.nearest_vertex_distances`, a k-d tree on larger meshes)."""
     V = np.asarray(obj.vertices, dtype=float)
-    out = []
-    for R in axis_rotations():
-        W = V @ R.T
-        d2 = ((W[:, None, :] - V[None, :, :]) ** 2).sum(axis=-1).min(axis=1)
-        if np.all(d2 <= tolerance**2):
-            out.append(R)
-    return out
+    return [
+        R
+        for R in axis_rotations()
+        if np.all(obj.nearest_vertex_distances(V @ R.T, 1)[:, 0] <= tolerance)
+    ]
