@@ -55,5 +55,4 @@ def placeable(p_O: np.ndarray, planes: np.ndarray, margin: float = 0.0) -> np.nd
 def placeable_postures(p_Os: list[np.ndarray], planes: np.ndarray, margin: float = 0.0) -> bool:
     """Whether one plane has every sample of every posture `p_Os[k] (ns_k, 3)` above it
     (the closed grasp and its release, which happen at the same place)."""
-    lowest = np.min([np.min(p @ planes[:, :3].T - planes[:, 3], axis=0) for p in p_Os], axis=0)
-    return bool(np.any(lowest >= margin))
+    return bool(placeable(np.concatenate(p_Os)[None], planes, margin)[0])
