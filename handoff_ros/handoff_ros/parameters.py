@@ -147,6 +147,9 @@ SEARCH_DESCRIPTIONS = {
     "gws_cone_edges": "Edges approximating each friction cone.",
     "min_rim_margin": "Receiving grasps whose pads lie closer than this to an edge of the "
     "object's faces are refused [m] (rim margin, handoff_core.contact_margin); 0: none.",
+    "sweep_clearance": "Receiving grasps whose fingers, closing from their pre-shape, or "
+    "the hander's, opening to let go, come nearer than this to the other gripper are "
+    "refused [m] (COLLISION_WITH_HANDER; handoff_core.finger_sweep); 0: only penetration.",
 }
 """Description of each core search tunable a node declares ({n}, {k}: the role's symbols)."""
 ROLE_SYMBOLS = {"hander": ("n_h", "K_h"), "receiver": ("n_r", "K_r")}

@@ -45,7 +45,16 @@ from handoff_ros.receiver_conversions import replan_inputs
 from handoff_ros.runtime import introspect, load_kernels, refuse, spin_node
 
 ROLE = "receiver"
-SEARCH = ("n_iterations", "k", "n_chains", "seed", "gws_mu", "gws_cone_edges", "min_rim_margin")
+SEARCH = (
+    "n_iterations",
+    "k",
+    "n_chains",
+    "seed",
+    "gws_mu",
+    "gws_cone_edges",
+    "min_rim_margin",
+    "sweep_clearance",
+)
 """Core tunables declared as parameters (n_iterations as n_receiver, k as k_receiver)."""
 WEIGHTS = ("k_d", "k_a", "k_c", "k_o", "k_dg", "k_ag")
 PARAMETERS = [

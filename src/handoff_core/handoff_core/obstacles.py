@@ -30,14 +30,22 @@ from handoff_core.transforms import transform_points
 class HanderObstacle:
     """The hander gripper closed on the object at its grasp: fixed geometry in O.
 
-    `X_OG` (4, 4) its palm pose, `q` (nj,) its closed finger joints [rad].
+    `X_OG` (4, 4) its palm pose, `q` (nj,) its closed finger joints [rad], `q_release`
+    (nj,) the posture it opens to when it lets go (default `q`: not known).
     Precomputes its virtual contacts `p_OC` (eq 3.7), approach axis `g_O`
     (eq 3.8), surface samples `samples_O`, primitive poses `X_OS` and a bounding
     sphere (`center_O`, `radius` [m]).
     """
 
-    def __init__(self, gripper: GripperModel, X_OG: np.ndarray, q: np.ndarray) -> None:
+    def __init__(
+        self,
+        gripper: GripperModel,
+        X_OG: np.ndarray,
+        q: np.ndarray,
+        q_release: np.ndarray | None = None,
+    ) -> None:
         self.gripper, self.X_OG, self.q = gripper, X_OG, q
+        self.q_release = q if q_release is None else np.asarray(q_release, dtype=float)
         self.X_GO = np.linalg.inv(X_OG)
         p_GC, _ = gripper.virtual_contacts(q)
         self.p_OC = transform_points(X_OG, p_GC)

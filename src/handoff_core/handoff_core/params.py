@@ -27,10 +27,16 @@ from handoff_core.quality import HULL_PENALTY
 BACKENDS = ("compiled", "numpy")
 """Implementations of the annealer's costs (`cost_models.BACKENDS`)."""
 RANK_KEYS = ("Q_p", "q_h")
+"""Keys Algorithm 1 step 7 can rank the hander grasps by (`HanderParams.rank_by`)."""
 OBJECT_DENSITY = 500.0
 """kg/m^3: the objects' density, the planner's and the simulator's
 (`sim.bodies.DEFAULT_DENSITY`): packed cardboard or softwood (pine 350-550 kg/m^3)."""
-"""Keys Algorithm 1 step 7 can rank the hander grasps by (`HanderParams.rank_by`)."""
+SWEEP_CLEARANCE = 0.01
+"""m: the distance a hand's fingers keep from the other hand while the receiver closes and
+the hander opens (`ExecutionParams.sweep_padding`; `ReceiverParams.sweep_clearance` makes
+the same check in the receiver planner)."""
+SWEEP_SAMPLES = 7
+"""Finger postures checked along a closing or opening sweep, both ends included."""
 
 
 class Range(NamedTuple):
@@ -60,6 +66,7 @@ RANGES: dict[str, Range] = {
     "dense_spacing": Range(1e-4, 0.05),  # [m]
     "penetration_tolerance": Range(0.0, 0.05),  # [m]
     "handoff_retreat": Range(0.0, 0.5),  # [m], the hander's retreat at the handoff pose
+    "sweep_clearance": Range(0.0, 0.05),  # [m]
     "min_rim_margin": Range(0.0, 0.01),  # [m], up to the largest disc measured (contact_margin)
 }
 """Inclusive range of every numeric tunable (core names)."""
@@ -228,6 +235,14 @@ class ReceiverParams(SearchParams):
       to it (`place_clearance`), in the annealing (pre-grasp posture) and after
       closing (closed and release postures, CANNOT_PLACE); False: not checked (the
       baseline: Ciocarlie et al.'s planner knows nothing of the place).
+    - `sweep_clearance` [m]: with `avoid_hander`, a closed receiving grasp whose fingers,
+      closing from its pre-shape, or the hander's, opening from their closed posture to
+      the more open of it and their pre-shape, come nearer than this to the other
+      gripper is refused, COLLISION_WITH_HANDER (`finger_sweep`; the executive's
+      `sweep_padding`, SWEEP_CLEARANCE, which it would refuse at the handoff; 0, the
+      default: only penetration counts). Measured in the evaluation at 5 mm in both, the
+      success did not change (23 of the same 48 trials) and the sphere's failures moved
+      from the receiver's closing to the hander's release, so it is off by default.
     """
 
     pool: int = 24
@@ -241,6 +256,7 @@ class ReceiverParams(SearchParams):
     avoid_hander: bool = True
     min_rim_margin: float = 0.0
     place_clear: bool = True
+    sweep_clearance: float = 0.0
 
     def validate(self) -> None:
         """`SearchParams.validate`, and the switches booleans."""

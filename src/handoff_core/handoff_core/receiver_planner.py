@@ -14,7 +14,9 @@ For one hander grasp (its palm pose X_OGh and closed finger joints, §3.3):
 2. The best distinct pre-grasps, in cost order, have their fingers closed
    (§3.2.3) against the object and the hander gripper together (contacts are
    taken on the object only), are scored by the GWS and checked with dense samples
-   against the hander gripper (COLLISION_WITH_HANDER), then, with
+   against the hander gripper (COLLISION_WITH_HANDER), their fingers' closing from the
+   pre-shape and the hander's opening to let go for `ReceiverParams.sweep_clearance`
+   from the other gripper (`finger_sweep`, COLLISION_WITH_HANDER), then, with
    `ReceiverParams.min_rim_margin` > 0, for pads clear of the object's edges
    (`RimMarginCheck`: a grasp whose rim margin, `contact_margin.rim_margin`, is below
    it is rejected, NO_FORCE_CLOSURE with the margin in its text, and counted in the
@@ -60,6 +62,7 @@ from handoff_core.closing import ClosingParams, dense_link_samples
 from handoff_core.contact_margin import rim_margin
 from handoff_core.cost_models import ReceiverCostModel
 from handoff_core.errors import PlanningError
+from handoff_core.finger_sweep import sweep_gap, sweep_postures
 from handoff_core.grasp_search import (
     Rejection,
     ScoredGrasps,
@@ -72,7 +75,7 @@ from handoff_core.gripper import GripperModel, load_gripper
 from handoff_core.hull import hulls_intersect
 from handoff_core.objects import GraspObject
 from handoff_core.obstacles import HanderObstacle, ObjectWithObstacle, ReceiverCloser
-from handoff_core.params import ReceiverParams
+from handoff_core.params import SWEEP_SAMPLES, ReceiverParams
 from handoff_core.place_clearance import place_planes, placeable_postures
 from handoff_core.progress import ProgressFn
 from handoff_core.quality import receiver_pair_quality
@@ -197,6 +200,19 @@ def check_hander_grasp(grasp: GraspResult, gripper: GripperModel) -> tuple[np.nd
             f"{gripper.name}, got {q.shape[0]}"
         )
     return X, q
+
+
+def hander_release(grasp: GraspResult, gripper: GripperModel, q_closed: np.ndarray) -> np.ndarray:
+    """The posture (nj,) the hander opens to at the handoff, as the executive opens it: the
+    more open of its closed joints q_closed and its grasp's pre-shape (eigengrasp
+    amplitudes); q_closed when the grasp has no usable amplitudes (no opening sweep)."""
+    try:
+        a = np.asarray(grasp.amplitudes, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        return q_closed
+    if a.shape != (gripper.eigengrasps.shape[0],) or not np.all(np.isfinite(a)):
+        return q_closed
+    return gripper.more_open(q_closed, gripper.joint_positions(a))
 
 
 class ReceiverPlanner:
@@ -357,7 +373,9 @@ class ReceiverPlanner:
         X_OGh, q_hander = check_hander_grasp(hander_grasp, hander_gripper)
         timing: dict[str, float] = {}
         t_start = time.perf_counter()
-        hander = HanderObstacle(hander_gripper, X_OGh, q_hander)
+        hander = HanderObstacle(
+            hander_gripper, X_OGh, q_hander, hander_release(hander_grasp, hander_gripper, q_hander)
+        )
         space, result = self.search(obj, hander, params, progress, warm_start, ik)
         timing["annealing"] = time.perf_counter() - t_start
         if result.states.shape[0] == 0:
@@ -504,6 +522,7 @@ class ReceiverPlanner:
                 checks=[*ik_checks, *place_checks, *rim_checks],
                 **reach,
             )
+        sweep_checks = [self._sweep_check(hander, params)] if params.sweep_clearance > 0 else []
         return close_and_score(
             self.closer,
             obj,
@@ -512,6 +531,36 @@ class ReceiverPlanner:
             params.k,
             params.gws,
             body=ObjectWithObstacle(obj, hander),
-            checks=[*ik_checks, *place_checks, clear_of_hander, *rim_checks],
+            checks=[*ik_checks, *place_checks, clear_of_hander, *sweep_checks, *rim_checks],
             **reach,
         )
+
+    def _sweep_check(self, hander: HanderObstacle, params: ReceiverParams):
+        """A `grasp_search.Check`: COLLISION_WITH_HANDER when the receiver's fingers closing
+        from the grasp's pre-shape, or the hander's opening to `hander.q_release` against
+        the closed receiver, come within `params.sweep_clearance` of the other gripper
+        (`finger_sweep`; `ReceiverParams`)."""
+        c, spacing = params.sweep_clearance, params.dense_spacing
+        own = self._dense(self.gripper, spacing)
+        opens = not np.allclose(hander.q_release, hander.q)
+        hander_samples = dense_link_samples(hander.gripper, spacing) if opens else []
+        opening = sweep_postures(hander.q, hander.q_release, SWEEP_SAMPLES) if opens else []
+
+        def sweeps_clear(_i: int, grasp: GraspResult, _depth: float) -> Rejection | None:
+            q_pre = self.gripper.joint_positions(grasp.amplitudes)
+            closing = sweep_postures(q_pre, grasp.q_fingers, SWEEP_SAMPLES)
+            gap = sweep_gap(self.gripper, grasp.X_OG, own, closing, hander, c)
+            what = "its fingers closing from the pre-shape pass"
+            if gap >= c and opens:
+                held = HanderObstacle(self.gripper, grasp.X_OG, grasp.q_fingers)
+                gap = sweep_gap(hander.gripper, hander.X_OG, hander_samples, opening, held, c)
+                what = "the hander's fingers opening to let go pass"
+            if gap >= c:
+                return None
+            return Rejection(
+                RejectionCode.COLLISION_WITH_HANDER,
+                f"{what} {1e3 * gap:.1f} mm from the other gripper, within sweep_clearance "
+                f"{1e3 * c:.0f} mm",
+            )
+
+        return sweeps_clear

@@ -38,6 +38,7 @@ import numpy as np
 from handoff_core.execution.attached import HandModels, HandState
 from handoff_core.execution.final_pose import equivalent_poses, symmetries
 from handoff_core.execution.params import ExecutionParams
+from handoff_core.finger_sweep import sweep_postures
 from handoff_core.motion.collision import CheckMode
 from handoff_core.motion.types import WorldState
 from handoff_core.objects import GraspObject
@@ -160,7 +161,7 @@ class GraspChecks:
             self.hands.with_hands({self.receiver: replace(hand, q_fingers=q)}).checker(
                 self.receiver, world
             )
-            for q in _sweep(q0, q1, p.sweep_samples)
+            for q in sweep_postures(q0, q1, p.sweep_samples)
         ]
         X_OG = invert_pose(hand.X_GO)
         rng = np.random.default_rng(seed)
@@ -215,7 +216,7 @@ class GraspChecks:
         q_arm = world.arm_positions[arm]
         padded = replace(self.motion.params, padding=self.params.sweep_padding)
         fingers = set(self.hands.grippers[arm].link_names) - {self.hands.grippers[arm].palm_link}
-        for q in _sweep(q_from, q_to, self.params.sweep_samples):
+        for q in sweep_postures(q_from, q_to, self.params.sweep_samples):
             planner = self.hands.with_hands({arm: HandState(q), **others}, padded)
             checker = planner.checker(arm, world, ignore=("table", "object"))
             hits = [
@@ -251,13 +252,3 @@ class GraspChecks:
         if move.code is RejectionCode.CARTESIAN_IK:
             return None
         return "" if move.success else move.message
-
-
-def _sweep(q_from: np.ndarray, q_to: np.ndarray, samples: int) -> list[np.ndarray]:
-    """`samples` finger postures from q_from to q_to (both included) along the path the
-    simulated fingers take: every joint moves at the same speed limit and stops when it
-    arrives, q(s) = q_from + clip(q_to - q_from, -s, s) for s in [0, max |q_to - q_from|].
-    """
-    a, b = np.asarray(q_from, dtype=float), np.asarray(q_to, dtype=float)
-    d = b - a
-    return [a + np.clip(d, -s, s) for s in np.linspace(0.0, float(np.max(np.abs(d))), samples)]

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field, fields
 from handoff_core.cli_defaults import REPLAN_MODES
 from handoff_core.errors import PlanningError
 from handoff_core.motion.types import MotionParams
-from handoff_core.params import HanderParams, ReceiverParams
+from handoff_core.params import SWEEP_CLEARANCE, SWEEP_SAMPLES, HanderParams, ReceiverParams
 from handoff_core.scene import DEFAULT_SCENE
 from handoff_core.sim.world import SimParams
 
@@ -94,8 +94,8 @@ class ExecutionParams:
     release_clearance: float = 0.003
     carry_velocity_scale: float = 0.5
     carry_acceleration_scale: float = 0.25
-    sweep_samples: int = 7
-    sweep_padding: float = 0.01
+    sweep_samples: int = SWEEP_SAMPLES
+    sweep_padding: float = SWEEP_CLEARANCE
     min_lift_fraction: float = 0.5
     position_tolerance: float = 0.02
     rotation_tolerance: float = math.radians(15.0)
