@@ -1,7 +1,7 @@
-"""handoff_core.annealing_block: the hander annealing's steps in one compiled loop give
-bit for bit the run of the step-by-step loop (states, costs, history, avoid list, checks
-and jumps), through every way a block ends: an IK check, a chain in the avoid list (its
-jump), a full archive buffer and a tenth of the budget."""
+"""handoff_core.annealing_block: the hander's and the receiver's annealing steps in one
+compiled loop give bit for bit the run of the step-by-step loop (states, costs, history,
+avoid list, checks and jumps), through every way a block ends: an IK check, a chain in
+the avoid list (its jump), a full archive buffer and a tenth of the budget."""
 
 from __future__ import annotations
 
@@ -11,20 +11,38 @@ import pytest
 from handoff_core import annealing
 from handoff_core import annealing_block as ab
 from handoff_core.annealing import anneal
-from handoff_core.cost_models import HanderCostModel
+from handoff_core.cost_models import HanderCostModel, ReceiverCostModel
 from handoff_core.grasp_state import GraspStateSpace
 from handoff_core.gripper import load_gripper
 from handoff_core.heuristics import HeuristicWeights
 from handoff_core.objects import load_object
+from handoff_core.obstacles import HanderObstacle
 from handoff_core.paths import config_path
+from handoff_core.place_clearance import place_planes
+from handoff_core.transforms import make_pose
 
 
 @pytest.fixture(scope="module")
-def cost() -> HanderCostModel:
+def costs() -> dict[str, HanderCostModel]:
     obj, gripper = load_object("small_cylinder"), load_gripper(config_path("grippers/kg3.yaml"))
     space = GraspStateSpace.for_grasp(obj, gripper)
     table_O = (np.array([0.0, 0.0, 1.0]), -0.0325)  # the cylinder standing on the table
-    return HanderCostModel(obj, gripper, space, HeuristicWeights(), 8, table_O)
+    # a hander closed on the cylinder from above, and the place planes of its final pose
+    X_OGh = make_pose(np.diag([1.0, -1.0, -1.0]), np.array([0.0, 0.0, 0.07]))
+    hander = HanderObstacle(gripper, X_OGh, gripper.joint_positions(np.array([0.0, 0.8])))
+    receiver = ReceiverCostModel(
+        obj, gripper, space, hander, weights=HeuristicWeights(), vertex_k=8,
+        target_angle=np.pi, clearance=0.005, place_planes=place_planes(obj, np.eye(3)),
+    )  # fmt: skip
+    return {
+        "hander": HanderCostModel(obj, gripper, space, HeuristicWeights(), 8, table_O),
+        "receiver": receiver,
+    }
+
+
+@pytest.fixture(scope="module")
+def cost(costs) -> HanderCostModel:
+    return costs["hander"]
 
 
 def run(
@@ -53,13 +71,15 @@ def run(
 
 
 @pytest.mark.parametrize(
-    "seed, n_chains, checked, ways_out",
-    [(1, 32, True, {ab.DUE, ab.HITS}), (4, 256, True, {ab.DUE, ab.HITS}),
-     (2, 32, False, {ab.DUE, ab.MERGE})],
+    "model, seed, n_chains, checked, ways_out",
+    [("hander", 1, 32, True, {ab.DUE, ab.HITS}), ("hander", 4, 256, True, {ab.DUE, ab.HITS}),
+     ("hander", 2, 32, False, {ab.DUE, ab.MERGE}),
+     ("receiver", 3, 32, True, {ab.DUE, ab.HITS}), ("receiver", 2, 32, False, {ab.DUE, ab.MERGE})],
 )  # fmt: skip
 def test_the_compiled_loop_is_the_step_by_step_loop(
-    cost, seed, n_chains, checked, ways_out, monkeypatch
+    costs, model, seed, n_chains, checked, ways_out, monkeypatch
 ):
+    cost = costs[model]
     if not checked:  # no avoid list, no merges on its growth: a small buffer fills up
 
         class SmallBuffer(annealing._Archive):
@@ -69,14 +89,14 @@ def test_the_compiled_loop_is_the_step_by_step_loop(
         monkeypatch.setattr(annealing, "_Archive", SmallBuffer)
 
     statuses: list[int] = []
-    steps = ab.hander_steps
+    steps = ab.batch_steps
 
     def counted(*args):
         out = steps(*args)
         statuses.append(out[0])
         return out
 
-    monkeypatch.setattr(ab, "hander_steps", counted)
+    monkeypatch.setattr(ab, "batch_steps", counted)
     fused_progress: list = []
     fused = run(cost, True, seed, fused_progress, n_chains, checked)
     assert set(statuses) == ways_out  # found by trying seeds
@@ -99,8 +119,9 @@ def test_the_compiled_loop_is_the_step_by_step_loop(
     assert all(plain_at[f] == best for f, best in fused_progress if f in plain_at)
 
 
-def test_other_cost_models_take_the_step_by_step_loop(cost):
-    assert cost.fused_args() is not None
+def test_other_cost_models_take_the_step_by_step_loop(cost, costs):
+    assert cost.fused_args() is not None and cost.fused_args()[3] is None
+    assert costs["receiver"].fused_args()[3] is not None  # eq 3.6's pair terms
     assert annealing._fused_args(cost, lambda s: cost.feasible(s)) is None
     numpy = HanderCostModel(
         cost.obj, cost.gripper, cost.space, cost.weights, 8, cost.table_O, backend="numpy"

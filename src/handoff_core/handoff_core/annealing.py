@@ -324,8 +324,9 @@ class _Archive:
 
 
 def _fused_args(cost_fn: CostFn, feasible_fn: FeasibleFn | None) -> tuple | None:
-    """The arguments of `annealing_block.hander_steps` for this cost and feasibility test,
-    or None when they are not the compiled hander cost model's own (step-by-step loop)."""
+    """The arguments of `annealing_block.batch_steps` for this cost and feasibility test,
+    or None when they are not the compiled hander or receiver cost model's own
+    (step-by-step loop)."""
     fused_args = getattr(cost_fn, "fused_args", None)
     if fused_args is None or feasible_fn != getattr(cost_fn, "feasible", None):
         return None
@@ -505,7 +506,7 @@ def anneal(
         n_avoid = avoid.n
         n_hit = 0
         if fused is not None:  # the steps up to the next one Python has work at
-            status, step, n_eval, best, archive._n_buf, n_hit, nb = ab.hander_steps(
+            status, step, n_eval, best, archive._n_buf, n_hit, nb = ab.batch_steps(
                 rng, step, n_steps, n_eval, n_iterations,
                 next_check if check_fn is not None else n_iterations,
                 next_tenth if progress is not None else 11,

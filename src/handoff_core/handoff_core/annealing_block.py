@@ -1,10 +1,10 @@
-"""The hander annealing's batch steps in one compiled loop (numba), thesis §3.6 and §3.2.2.
+"""The annealing's batch steps in one compiled loop (numba), thesis §3.6 and §3.2.2.
 
 `annealing.anneal` runs a batch step as a dozen calls from Python: the uniforms, the
 proposals (eqs 3.11-3.12), the cost (eq 3.1), the acceptance (eq 3.13), the lazy
 collision test, the chains' updates, the archive's buffer and the avoid list's query.
 Between two IK checks (every `check_interval` evaluations, about 16 steps of 32 chains)
-nothing in a step needs Python, so `hander_steps` runs those steps as one call: the
+nothing in a step needs Python, so `batch_steps` runs those steps as one call: the
 same kernels (`annealing_kernels`, `kernels`) in the same order, the uniforms drawn from
 the run's own numpy Generator inside the loop (numba draws from its bit generator the
 numbers numpy's `random` would), so a seed gives bit for bit the run of the step-by-step
@@ -15,32 +15,76 @@ list (`HITS`: it must jump, which may call the IK), an IK check or a tenth of th
 is due (`DUE`), the budget is spent (`DUE`), or the archive's buffer cannot take the
 step's candidates (`MERGE`: the step stops before its `offer`, whose rows and costs are
 in `proposals` and `c_offer`). The cost is the hander's (`cost_models.HanderCostModel`
-with the compiled backend: `fused_args`); other cost models take the step-by-step loop.
+with the compiled backend: `fused_args`, `pair_args` None) or the receiver's
+(`ReceiverCostModel`: eq 3.6's pair terms in `pair_args`, the collision test of
+`pair_kernels`); other cost models take the step-by-step loop. numba compiles one loop
+for each (`_pair_costs`, `_collisions`: chosen by the type of `pair_args`).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 from handoff_core import annealing_kernels as ak
-from handoff_core import kernels
+from handoff_core import kernels, pair_kernels
 
 DUE, HITS, MERGE = 0, 1, 2
-"""Why `hander_steps` returned (module docstring)."""
+"""Why `batch_steps` returned (module docstring)."""
+
+
+def _pair_costs(c_h, p_OC, X_OG, pair_args):
+    """C_h as it is (the hander: `pair_args` None), or eq 3.6's C_r."""
+    if pair_args is None:
+        return c_h
+    p_h, g_h, target, k_dg, k_ag = pair_args
+    return kernels.receiver_costs(c_h, p_h, p_OC, g_h, X_OG, target, k_dg, k_ag)
+
+
+def _collisions(X, q, collision_args, pair_args):
+    """The hander's collision test (`pair_args` None) or the receiver's."""
+    if pair_args is None:
+        return kernels.collisions(X, q, *collision_args)
+    return pair_kernels.receiver_collisions(X, q, *collision_args)
+
+
+@overload(_pair_costs)
+def _pair_costs_typed(c_h, p_OC, X_OG, pair_args):
+    """`_pair_costs` for numba, chosen by the type of `pair_args` (no branch is compiled
+    for the other cost model)."""
+    if isinstance(pair_args, types.NoneType):
+        return lambda c_h, p_OC, X_OG, pair_args: c_h
+
+    def receiver(c_h, p_OC, X_OG, pair_args):
+        p_h, g_h, target, k_dg, k_ag = pair_args
+        return kernels.receiver_costs(c_h, p_h, p_OC, g_h, X_OG, target, k_dg, k_ag)
+
+    return receiver
+
+
+@overload(_collisions)
+def _collisions_typed(X, q, collision_args, pair_args):
+    """`_collisions` for numba, chosen by the type of `pair_args`."""
+    if isinstance(pair_args, types.NoneType):
+        return lambda X, q, collision_args, pair_args: kernels.collisions(X, q, *collision_args)
+    return lambda X, q, collision_args, pair_args: pair_kernels.receiver_collisions(
+        X, q, *collision_args
+    )
 
 
 @njit(cache=True)
-def hander_steps(
+def batch_steps(
     rng, step, n_steps, n_eval, n_iterations, stop_eval, next_tenth,
     states, costs, steps, inv_D, t0_gen, c_gen, t0_acc, c_acc, periodic,
     pending, jump_states, T_acc, jumped_all, moved_all, tested_all, hit_all,
     avoid_emb, n_avoid, avoid_r2, buf_states, buf_costs, n_buf, threshold,
     hist_eval, hist_best, best, proposals_out, c_offer_out,
-    pose_args, cost_args, collision_args,
+    pose_args, cost_args, collision_args, pair_args,
 ):  # fmt: skip
     """Batch steps `step`, `step` + 1, ... (at most up to `n_steps`) of the hander's
-    annealing; returns (status, last step done, n_eval, best, n_buf, n_hit, its nb).
+    (`pair_args` None) or the receiver's annealing; returns (status, last step done,
+    n_eval, best, n_buf, n_hit, its nb).
 
     `stop_eval`: stop once n_eval reaches it (the next IK check; n_iterations without
     one); `next_tenth`: stop once 10 n_eval reaches next_tenth n_iterations (progress).
@@ -59,6 +103,7 @@ def hander_steps(
         )  # fmt: skip
         X_OG, q, p_OC, n_OC = kernels.grasp_contacts(proposals, *pose_args)
         c_raw = kernels.hander_costs(p_OC, n_OC, *cost_args)[0]
+        c_raw = _pair_costs(c_raw, p_OC, X_OG, pair_args)
         n_eval += nb
         c_new = np.empty(nb)
         m = ak.accept_step(
@@ -70,7 +115,7 @@ def hander_steps(
         for i in range(m):
             X_sub[i] = X_OG[rows[i]]
             q_sub[i] = q[rows[i]]
-        ok = ~kernels.collisions(X_sub, q_sub, *collision_args)
+        ok = ~_collisions(X_sub, q_sub, collision_args, pair_args)
         c_offer = np.empty(nb)
         ak.screen(rows, ok, jumped, c_new, moved, c_offer)
         best = min(best, ak.apply_moves(states[:nb], costs[:nb], proposals, c_new, moved, c_offer))
@@ -94,19 +139,30 @@ def hander_steps(
 
 
 def warm() -> None:
-    """Compile `hander_steps` into numba's cache: a short annealing of the KG-3 on the
-    cube (its argument types are those of every hander cost model: shape kinds, tables
-    and vertex grids differ in values, not types)."""
+    """Compile `batch_steps` into numba's cache for both cost models: short annealings of
+    the KG-3 on the cube, as hander and as receiver (their argument types are those of
+    every hander and receiver cost model: shape kinds, tables, vertex grids and place
+    planes differ in values, not types)."""
     from handoff_core.annealing import anneal
-    from handoff_core.cost_models import HanderCostModel
+    from handoff_core.cost_models import HanderCostModel, ReceiverCostModel
     from handoff_core.grasp_state import GraspStateSpace
     from handoff_core.gripper import load_gripper
     from handoff_core.heuristics import HeuristicWeights
     from handoff_core.objects import load_object
+    from handoff_core.obstacles import HanderObstacle
     from handoff_core.paths import config_path
+    from handoff_core.transforms import make_pose
 
     obj, gripper = load_object("cube"), load_gripper(config_path("grippers/kg3.yaml"))
     space = GraspStateSpace.for_grasp(obj, gripper)
-    cost = HanderCostModel(obj, gripper, space, HeuristicWeights(), 8, (np.eye(3)[2], -0.05))
-    anneal(cost, space.dimension, n_iterations=96, seed=0, periodic=space.periodic,
-           feasible_fn=cost.feasible, check_fn=lambda s: True, check_interval=32)  # fmt: skip
+    hander = HanderCostModel(obj, gripper, space, HeuristicWeights(), 8, (np.eye(3)[2], -0.05))
+    X_OGh = make_pose(np.diag([1.0, -1.0, -1.0]), np.array([0.0, 0.0, 0.08]))
+    obstacle = HanderObstacle(gripper, X_OGh, gripper.q_open)
+    receiver = ReceiverCostModel(
+        obj, gripper, space, obstacle, weights=HeuristicWeights(), vertex_k=8,
+        target_angle=np.pi, clearance=0.005, place_planes=np.array([[0.0, 0.0, -1.0, -0.04]]),
+    )  # fmt: skip
+    receiver.feasible(space.random(4, np.random.default_rng(0)))  # called from Python too
+    for cost in (hander, receiver):
+        anneal(cost, space.dimension, n_iterations=96, seed=0, periodic=space.periodic,
+               feasible_fn=cost.feasible, check_fn=lambda s: True, check_interval=32)  # fmt: skip

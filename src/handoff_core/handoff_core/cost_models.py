@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from handoff_core import annealing_kernels, kernels
+from handoff_core import annealing_kernels, kernels, pair_kernels
 from handoff_core.errors import PlanningError
 from handoff_core.grasp_state import N_POSE, GraspStateSpace
 from handoff_core.gripper import GripperModel
@@ -144,16 +144,16 @@ class HanderCostModel:
         return X_OG, a, q, (p_OC, n_OC)
 
     def fused_args(self) -> tuple | None:
-        """(pose, cost, collision) arguments of the compiled annealing loop
-        (`annealing_block.hander_steps`) for this exact model with the compiled backend;
-        None for the numpy backend and for subclasses (their cost or test differ)."""
+        """(pose, cost, collision, pair = None) arguments of the compiled annealing loop
+        (`annealing_block.batch_steps`) for this exact model with the compiled backend;
+        None for the numpy backend and for other subclasses (their cost or test differ)."""
         if type(self) is not HanderCostModel or self.backend != "compiled":
             return None
         cost = (*self._shape_args, self._vertices, self.vertex_k, self._pairs,
                 self._weights, *self._vertex_grid)  # fmt: skip
         collision = (*self._surface_args, *self._table_args, *self._shape_args,
                      *self._inside_args)  # fmt: skip
-        return self._pose_args, cost, collision
+        return self._pose_args, cost, collision, None
 
     def contacts_in_object(self, X_OG: np.ndarray, q: np.ndarray):
         """Virtual contacts `p_OC`, `n_OC` `(B, nc, 3)` in O."""
@@ -285,23 +285,61 @@ class ReceiverCostModel(HanderCostModel):
         self.clearance = float(clearance)
         self.avoid_hander = bool(avoid_hander)
         self.place_planes = place_planes
-        self.n_feasible = 0  # feasible states evaluated so far
+        if backend == "compiled":
+            self._setup_pair_kernels()
+
+    def _setup_pair_kernels(self) -> None:
+        """The constant arrays of `pair_kernels.receiver_collisions` (module docstring)."""
+        f8 = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
+        i8 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
+        h, prim = self.hander, self.gripper.primitives
+
+        def is_cyl(primitives) -> np.ndarray:
+            mask = np.zeros(len(primitives.shape_link), dtype=np.bool_)
+            mask[primitives.cyl_idx] = True
+            return mask
+
+        planes = np.zeros((0, 4)) if self.place_planes is None else self.place_planes
+        self._pair_collision_args = (
+            *self._surface_args, *self._shape_args, *self._inside_args,
+            f8(planes).reshape(-1, 4), self.avoid_hander, self.clearance,
+            f8(h.center_O), float(h.radius), f8(h.X_OS[0]), f8(h.gripper.primitives.half),
+            is_cyl(h.gripper.primitives), f8(h.samples_O).reshape(-1, 3),
+            *(f8(a) if a.dtype.kind == "f" else i8(a)
+              for a in kernels.sparse_columns(self.gripper._k.W_pose)),
+            i8(prim.shape_link), f8(prim.X_LS), f8(prim.half), is_cyl(prim),
+        )  # fmt: skip
+        w = self.weights
+        self._pair_cost_args = (
+            f8(h.p_OC),
+            f8(h.g_O),
+            self.target_angle,
+            float(w.k_dg),
+            float(w.k_ag),
+        )
+
+    def fused_args(self) -> tuple | None:
+        """(pose, cost, collision, pair) arguments of the compiled annealing loop
+        (`annealing_block.batch_steps`) for this exact model with the compiled backend:
+        eq 3.6's pair terms and `pair_kernels.receiver_collisions`; None otherwise."""
+        if type(self) is not ReceiverCostModel or self.backend != "compiled":
+            return None
+        cost = (*self._shape_args, self._vertices, self.vertex_k, self._pairs,
+                self._weights, *self._vertex_grid)  # fmt: skip
+        return self._pose_args, cost, self._pair_collision_args, self._pair_cost_args
 
     def collides(self, X_OG: np.ndarray, q: np.ndarray) -> np.ndarray:
         """`(B,)` bool: receiver inside the object, or the grippers within `clearance`.
 
         The tests run cheapest first, each only on the configurations that
-        passed the previous ones.
+        passed the previous ones (compiled: `pair_kernels.receiver_collisions`).
         """
         if self.backend == "compiled":
             X_OG, q = np.ascontiguousarray(X_OG), np.ascontiguousarray(q)
-            p_O = kernels.surface_points(X_OG, q, *self._surface_args)
-            bad = np.zeros(p_O.shape[0], dtype=bool)
-            kernels.mark_inside(p_O, bad, *self._shape_args, *self._inside_args)
-        else:
-            p_O = transform_points(X_OG, self.gripper.surface_points(q))  # (B, ns, 3)
-            bad = np.zeros(p_O.shape[0], dtype=bool)
-            self.mark_inside_object(p_O, bad)
+            return pair_kernels.receiver_collisions(X_OG, q, *self._pair_collision_args)
+        p_O = transform_points(X_OG, self.gripper.surface_points(q))  # (B, ns, 3)
+        bad = np.zeros(p_O.shape[0], dtype=bool)
+        self.mark_inside_object(p_O, bad)
         if self.place_planes is not None:
             ok = np.flatnonzero(~bad)
             if ok.size:
@@ -338,9 +376,3 @@ class ReceiverCostModel(HanderCostModel):
         return receiver_cost(
             c_h, hander.p_OC, p_OC, hander.g_O, g_O, self.target_angle, self.weights
         )
-
-    def feasible(self, s: np.ndarray) -> np.ndarray:
-        """`(B,)` bool: the receiver at states `s (B, D)` is clear of the object and the hander."""
-        ok = super().feasible(s)
-        self.n_feasible += int(np.count_nonzero(ok))
-        return ok
