@@ -126,6 +126,9 @@ def test_smoke_files_and_resumption(smoke: Smoke) -> None:
         assert (smoke.out / "figures" / name).stat().st_size > 1000
     runs = ResultStore(smoke.out).runs()
     assert runs[-1]["ran"] == smoke.summary["ran"] and runs[-1]["workers"] == 2
+    code = runs[-1]["code"]  # the checkout's commit: this suite runs in one
+    assert re.fullmatch(r"[0-9a-f]{7,40}(-dirty)?", code)
+    assert f"code {code}" in (smoke.out / "report.md").read_text()
 
 
 def _cells(markdown: str, title: str) -> list[list[str]]:

@@ -238,7 +238,9 @@ def _run_lines(t: Tables, runs: list[dict]) -> list[str]:
         lines.append(
             f"- Run started {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime(run['started']))}: "
             f"{run['ran']} of the {run['requested']} trials asked for in "
-            f"{run['wall_time'] / 60:.1f} min on {where} ({ys}; {run['skipped']} already done)."
+            f"{run['wall_time'] / 60:.1f} min on {where} ({ys}; {run['skipped']} already done"
+            + (f"; code {run['code']}" if run.get("code") else "")
+            + ")."
             + (f" {run['note']}." if run.get("note") else "")
         )
     return lines

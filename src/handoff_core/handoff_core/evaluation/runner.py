@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import collections
 import multiprocessing
+import subprocess
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -28,6 +29,7 @@ from handoff_core.evaluation import trial
 from handoff_core.evaluation.spec import EvaluationError, TrialSpec, groups
 from handoff_core.evaluation.store import ResultStore
 from handoff_core.evaluation.yardstick import yardstick
+from handoff_core.paths import config_dir
 
 RecordFn = Callable[[dict], None]
 """Called with every trial record once it is stored."""
@@ -43,6 +45,22 @@ class RunSummary:
     errors: int = 0
     wall_time: float = 0.0
     records: list[dict] = field(default_factory=list)
+
+
+def code_version() -> str | None:
+    """The commit the planner's configuration comes from (`git describe --always
+    --dirty` in the config directory's checkout), or None outside a git checkout."""
+    try:
+        out = subprocess.run(
+            ["git", "-C", str(config_dir()), "describe", "--always", "--dirty"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=False,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None
 
 
 def error_record(spec: TrialSpec, exc: BaseException) -> dict:
@@ -182,6 +200,7 @@ def run(
                 "cluster": cluster,
                 "yardstick_before": before,
                 "yardstick_after": yardstick() if measure_yardstick else None,
+                "code": code_version(),
             }
         )
     return summary
