@@ -10,9 +10,11 @@
   grasps found (K honoured: 6 of 6, or the shortfall).
 - Batched chains against one chain at the same evaluation budget: the best
   heuristic cost reached, so quality is not traded for speed unseen.
-- The annealing loop alone (cost, collisions, acceptance, archive; no IK) at n_h =
-  70,000: the compiled block loop (`annealing_block`) against the step-by-step loop in
-  the same process, alternated, median of `RUNS`, and whether both gave the same run.
+- The annealing loop alone (cost, collisions, acceptance, archive; no IK) at n =
+  70,000, with the hander's and the receiver's cost models (the receiver around a
+  hander gripper over the object's top): the compiled block loop (`annealing_block`)
+  against the step-by-step loop in the same process, alternated, median of `RUNS`, and
+  whether both gave the same run.
 """
 
 from __future__ import annotations
@@ -26,13 +28,15 @@ import numpy as np
 import trimesh
 
 from handoff_core.annealing import Schedule, anneal
-from handoff_core.cost_models import HanderCostModel
+from handoff_core.cost_models import HanderCostModel, ReceiverCostModel
 from handoff_core.grasp_state import GraspStateSpace
 from handoff_core.hander_planner import HanderParams, HanderPlanner
 from handoff_core.heuristics import HeuristicWeights
 from handoff_core.objects import KNOWN_OBJECT_IDS, GraspObject, load_object, object_from_mesh
+from handoff_core.obstacles import HanderObstacle
+from handoff_core.place_clearance import place_planes
 from handoff_core.scene import load_scene
-from handoff_core.transforms import invert_pose
+from handoff_core.transforms import invert_pose, make_pose
 
 THESIS_T_I = 0.83e-3  # s per iteration (thesis eq 5.1)
 N_H = 70_000
@@ -153,33 +157,55 @@ def chains(scene, object_ids=("cube", "large_cylinder"), seeds=(0, 1, 2)) -> Non
             )
 
 
+def receiver_cost(obj: GraspObject, gripper) -> ReceiverCostModel:
+    """The receiver's cost model around a hander gripper half closed over the top of `obj`
+    (palm 2 cm above its bounding box, facing down), placed as the scene sets it down."""
+    top = float(np.asarray(obj.half_extents)[2]) + 0.02
+    X_OGh = make_pose(np.diag([1.0, -1.0, -1.0]), np.array([0.0, 0.0, top]))
+    hander = HanderObstacle(gripper, X_OGh, gripper.joint_positions(np.full(2, 0.5)))
+    return ReceiverCostModel(
+        obj, gripper, GraspStateSpace.for_grasp(obj, gripper), hander,
+        weights=HeuristicWeights(), vertex_k=8, target_angle=np.pi, clearance=0.005,
+        place_planes=place_planes(obj, np.eye(3)),
+    )  # fmt: skip
+
+
 def loops(scene) -> None:
     print(
-        f"annealing loop at n_h = {N_H} (no IK checks): compiled block against step by step, "
-        f"alternated, median of {RUNS}"
+        f"annealing loop at n = {N_H} (no IK checks), hander and receiver cost models: "
+        f"compiled block against step by step, alternated, median of {RUNS}"
     )
-    print(f"{'object':>22} {'block [s]':>9} {'steps [s]':>9} {'ratio':>6} {'same run':>8}")
+    print(
+        f"{'object':>22} {'role':>8} {'block [s]':>9} {'steps [s]':>9} {'ratio':>6} {'same run':>8}"
+    )
     gripper = HanderPlanner.from_scene(scene).gripper
     for obj in bench_objects():
         table = scene.table.top_plane_in(scene.arm("hander").X_WB @ object_pose(scene, obj))
         space = GraspStateSpace.for_grasp(obj, gripper)
-        cost = HanderCostModel(obj, gripper, space, HeuristicWeights(), 8, table)
-        times: dict[bool, list[float]] = {True: [], False: []}
-        results = {}
-        for _ in range(RUNS):
-            for fused in (True, False):
-                start = time.perf_counter()
-                results[fused] = anneal(
-                    cost, space.dimension, n_iterations=N_H, seed=0, keep=12,
-                    periodic=space.periodic,
-                    feasible_fn=cost.feasible if fused else (lambda s, c=cost: c.feasible(s)),
-                )  # fmt: skip
-                times[fused].append(time.perf_counter() - start)
-        same = np.array_equal(results[True].states, results[False].states) and np.array_equal(
-            results[True].history_best, results[False].history_best
-        )
-        block, steps = statistics.median(times[True]), statistics.median(times[False])
-        print(f"{obj.name:>22} {block:>9.3f} {steps:>9.3f} {steps / block:>5.2f}x {same!s:>8}")
+        costs = {
+            "hander": HanderCostModel(obj, gripper, space, HeuristicWeights(), 8, table),
+            "receiver": receiver_cost(obj, gripper),
+        }
+        for role, cost in costs.items():
+            times: dict[bool, list[float]] = {True: [], False: []}
+            results = {}
+            for _ in range(RUNS):
+                for fused in (True, False):
+                    start = time.perf_counter()
+                    results[fused] = anneal(
+                        cost, space.dimension, n_iterations=N_H, seed=0, keep=12,
+                        periodic=space.periodic,
+                        feasible_fn=cost.feasible if fused else (lambda s, c=cost: c.feasible(s)),
+                    )  # fmt: skip
+                    times[fused].append(time.perf_counter() - start)
+            same = np.array_equal(results[True].states, results[False].states) and np.array_equal(
+                results[True].history_best, results[False].history_best
+            )
+            block, steps = statistics.median(times[True]), statistics.median(times[False])
+            print(
+                f"{obj.name:>22} {role:>8} {block:>9.3f} {steps:>9.3f} {steps / block:>5.2f}x "
+                f"{same!s:>8}"
+            )
 
 
 def main() -> None:
