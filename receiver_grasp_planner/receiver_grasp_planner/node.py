@@ -79,6 +79,20 @@ PARAMETERS = [
         "down (final.X_WO or a pose equivalent under the object's symmetries): in the "
         "annealing and after closing (CANNOT_PLACE; handoff_core.place_clearance).",
     ),
+    ParameterSpec(
+        "hold_weight",
+        ReceiverParams().hold_weight,
+        "Refuse receiving grasps that need more than the gripper's grip force to hold the "
+        "object's weight at the scene's handoff and final orientations "
+        "(CANNOT_HOLD_WEIGHT; handoff_core.weight_load).",
+    ),
+    ParameterSpec(
+        "object_density",
+        ReceiverParams().object_density,
+        "Density of the object [kg/m^3] for its weight (hold_weight).",
+        1.0,
+        30_000.0,
+    ),
     *parameters.mesh_policy_specs(),
     ParameterSpec(
         "deadline",
@@ -101,7 +115,9 @@ class ReceiverGraspPlannerNode(Node):
         placement = self._scene.arm(p["arm"])
         gripper_file = config_path(p["gripper"]) if p["gripper"] else placement.gripper
         self._planner = ReceiverPlanner(
-            load_gripper(gripper_file), R_WO_final=self._scene.X_WO_final
+            load_gripper(gripper_file),
+            R_WO_final=self._scene.X_WO_final,
+            R_WO_handoff=self._scene.X_WO_handoff,
         )
         load_kernels(self)
         self._arm_name = p["arm"]
@@ -153,7 +169,12 @@ class ReceiverGraspPlannerNode(Node):
         kwargs.update({f: v for f, v in overrides.items() if v is not None})
         weights = parameters.weights_from(p, WEIGHTS)
         params = ReceiverParams(
-            **kwargs, weights=weights, target_angle=angle, place_clear=p["place_clear"]
+            **kwargs,
+            weights=weights,
+            target_angle=angle,
+            place_clear=p["place_clear"],
+            hold_weight=p["hold_weight"],
+            object_density=p["object_density"],
         )
         try:
             params.validate()

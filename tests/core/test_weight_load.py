@@ -15,7 +15,8 @@ from handoff_core.errors import PlanningError
 from handoff_core.gws import GwsParams, grasp_quality
 from handoff_core.hander_planner import HanderPlanner
 from handoff_core.objects import load_object
-from handoff_core.params import HanderParams, ParameterError
+from handoff_core.params import HanderParams, ParameterError, ReceiverParams
+from handoff_core.receiver_planner import ReceiverPlanner
 from handoff_core.results import RejectionCode
 from handoff_core.scene import load_scene
 from handoff_core.transforms import invert_pose, rotvec_to_matrix
@@ -114,10 +115,48 @@ def test_the_planner_refuses_grasps_that_cannot_lift_the_object():
     assert len(off.grasps) == 3 and all(g.hander.hold_force == 0.0 for g in off.grasps)
 
 
+def test_receivers_must_carry_the_weight_alone():
+    """Once the hander lets go the receiver holds the object by itself, at the scene's
+    handoff and final orientations: no receiving grasp of the lead cube holds it, every
+    one of the light cube does, and without the check the lead cube gets receivers."""
+    scene = load_scene()
+    hander = HanderPlanner.from_scene(scene, "hander")
+    receiver = ReceiverPlanner.from_scene(scene)
+    assert len(receiver.R_WOs) == 2
+    cube = load_object("cube")
+    X_BO = invert_pose(scene.arm("hander").X_WB) @ scene.object_pose_on_table(cube.vertices)
+    grasp = hander.plan(cube, X_BO, HanderParams(n_iterations=3000, k=1, seed=1)).grasps[0]
+    params = ReceiverParams(n_iterations=3000, k=3, seed=1, target_angle=scene.target_angle())
+    grip = receiver.gripper.grip_force
+    light = receiver.evaluate(cube, grasp.hander, hander.gripper, params)
+    assert light.pairs and all(0 < p.receiver.hold_force <= grip for p in light.pairs)
+    lead = receiver.evaluate(
+        cube, grasp.hander, hander.gripper, replace(params, object_density=11_340.0)
+    )
+    refused = [r for r in lead.rejected if r.rejection_code is RejectionCode.CANNOT_HOLD_WEIGHT]
+    assert lead.pairs == [] and refused and all(r.hold_force > grip for r in refused)
+    off = receiver.evaluate(
+        cube,
+        grasp.hander,
+        hander.gripper,
+        replace(params, object_density=11_340.0, hold_weight=False),
+    )
+    assert off.pairs and all(p.receiver.hold_force == 0.0 for p in off.pairs)
+    # a planner that knows no orientation checks nothing
+    blind = ReceiverPlanner(receiver.gripper)
+    assert blind.held_load(cube, params) is None
+
+
+@pytest.mark.parametrize("role", [HanderParams, ReceiverParams])
 @pytest.mark.parametrize(
     "fields, name",
-    [({"object_density": 0.0}, "object_density"), ({"hold_weight": 1}, "hold_weight")],
+    [
+        ({"object_density": 0.0}, "object_density"),
+        ({"object_density": float("nan")}, "object_density"),
+        ({"object_density": "dense"}, "object_density"),
+        ({"hold_weight": 1}, "hold_weight"),
+    ],
 )
-def test_bad_weight_parameters(fields, name):
+def test_bad_weight_parameters(role, fields, name):
     with pytest.raises(ParameterError, match=name):
-        HanderParams(**fields).validate()
+        role(**fields).validate()

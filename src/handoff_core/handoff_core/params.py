@@ -95,6 +95,15 @@ def check_range(name: str, value: object) -> None:
         raise ParameterError(name, f"{name} must be in [{low}, {high}], got {value!r}")
 
 
+def _check_density(density: object) -> None:
+    """ParameterError unless `density` [kg/m^3] is a finite number > 0."""
+    ok = isinstance(density, numbers.Real) and math.isfinite(density) and density > 0
+    if not ok:
+        raise ParameterError(
+            "object_density", f"object_density must be > 0 kg/m^3, got {density!r}"
+        )
+
+
 @dataclass(frozen=True)
 class SearchParams:
     """What both searches share; `validate()` raises ParameterError when out of range.
@@ -197,11 +206,7 @@ class HanderParams(SearchParams):
                 raise ParameterError(
                     name, f"{name} must be True or False, got {getattr(self, name)!r}"
                 )
-        if not (math.isfinite(self.object_density) and self.object_density > 0):
-            raise ParameterError(
-                "object_density",
-                f"object_density must be > 0 kg/m^3, got {self.object_density!r}",
-            )
+        _check_density(self.object_density)
 
 
 @dataclass(frozen=True)
@@ -243,6 +248,12 @@ class ReceiverParams(SearchParams):
       default: only penetration counts). Measured in the evaluation at 5 mm in both, the
       success did not change (23 of the same 48 trials) and the sphere's failures moved
       from the receiver's closing to the hander's release, so it is off by default.
+    - `hold_weight`: when the planner knows the orientations the object is held in
+      (`ReceiverPlanner.R_WOs`: the scene's handoff and final poses), a closed receiving
+      grasp must hold the object's weight in each of them with at most the gripper's
+      `grip_force` of total normal force (CANNOT_HOLD_WEIGHT; `weight_load`, the object
+      filled at `object_density` [kg/m^3]): the receiver carries it alone once the hander
+      lets go. False: not checked (the baseline).
     """
 
     pool: int = 24
@@ -257,12 +268,15 @@ class ReceiverParams(SearchParams):
     min_rim_margin: float = 0.0
     place_clear: bool = True
     sweep_clearance: float = 0.0
+    hold_weight: bool = True
+    object_density: float = OBJECT_DENSITY
 
     def validate(self) -> None:
         """`SearchParams.validate`, and the switches booleans."""
         super().validate()
-        for name in ("hull_penalized", "avoid_hander", "place_clear"):
+        for name in ("hull_penalized", "avoid_hander", "place_clear", "hold_weight"):
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(
                     name, f"{name} must be True or False, got {getattr(self, name)!r}"
                 )
+        _check_density(self.object_density)

@@ -20,9 +20,10 @@ For one hander grasp (its palm pose X_OGh and closed finger joints, §3.3):
    `ReceiverParams.min_rim_margin` > 0, for pads clear of the object's edges
    (`RimMarginCheck`: a grasp whose rim margin, `contact_margin.rim_margin`, is below
    it is rejected, NO_FORCE_CLOSURE with the margin in its text, and counted in the
-   stats as `rim_margin_rejected`), then for force closure (NO_FORCE_CLOSURE), until
-   K_r are accepted (`grasp_search.close_and_score`) or the pool of pre-grasps is used
-   up.
+   stats as `rim_margin_rejected`), then for force closure (NO_FORCE_CLOSURE) and, with
+   `ReceiverParams.hold_weight`, for holding the object's weight at the handoff and
+   final orientations (CANNOT_HOLD_WEIGHT), until K_r are accepted
+   (`grasp_search.close_and_score`) or the pool of pre-grasps is used up.
 3. Each accepted receiving grasp gets the convex-hull test of §3.3.2 and its
    pair quality q_r,i (`quality.receiver_pair_quality`); pairs are ranked by
    it and Q_r is the mean of the top K_r (eq 3.9, `ranking`).
@@ -64,6 +65,7 @@ from handoff_core.cost_models import ReceiverCostModel
 from handoff_core.errors import PlanningError
 from handoff_core.finger_sweep import sweep_gap, sweep_postures
 from handoff_core.grasp_search import (
+    HeldLoad,
     Rejection,
     ScoredGrasps,
     close_and_score,
@@ -88,6 +90,7 @@ from handoff_core.results import (
 )
 from handoff_core.scene import Scene
 from handoff_core.transforms import invert_pose, transform_points
+from handoff_core.weight_load import object_weight, weight_loads
 
 WARM_SCHEDULE = Schedule(t0_generate=0.1)
 """Temperatures of a warm-started search: generation steps start at a tenth of the box
@@ -223,18 +226,39 @@ class ReceiverPlanner:
         gripper: GripperModel,
         closing: ClosingParams | None = None,
         R_WO_final: np.ndarray | None = None,
+        R_WO_handoff: np.ndarray | None = None,
     ) -> None:
         self.gripper = gripper
         self.closer = ReceiverCloser(gripper, closing)
         self.R_WO_final = None if R_WO_final is None else np.asarray(R_WO_final)[:3, :3]
+        self.R_WO_handoff = None if R_WO_handoff is None else np.asarray(R_WO_handoff)[:3, :3]
         self._dense_cache: dict[float, list[np.ndarray]] = {}
 
     @classmethod
     def from_scene(cls, scene: Scene, arm_name: str = "receiver") -> ReceiverPlanner:
         """The planner for the gripper of a scene arm (no arm model: no IK for the
-        receiver), with the orientation the scene sets the object down at (`final.X_WO`)."""
-        final = scene.X_WO_final
-        return cls(load_gripper(scene.arm(arm_name).gripper), R_WO_final=final)
+        receiver), with the orientations the scene hands the object over at
+        (`handoff.X_WO`) and sets it down at (`final.X_WO`)."""
+        return cls(
+            load_gripper(scene.arm(arm_name).gripper),
+            R_WO_final=scene.X_WO_final,
+            R_WO_handoff=scene.X_WO_handoff,
+        )
+
+    @property
+    def R_WOs(self) -> list[np.ndarray]:
+        """The orientations (3, 3) the receiver holds the object in, where known: at the
+        handoff and where it sets the object down."""
+        return [R for R in (self.R_WO_handoff, self.R_WO_final) if R is not None]
+
+    def held_load(self, obj: GraspObject, params: ReceiverParams) -> HeldLoad | None:
+        """The object's weight in `R_WOs` with the gripper's grip force
+        (`ReceiverParams.hold_weight`; None when off or no orientation is known)."""
+        if not params.hold_weight or not self.R_WOs:
+            return None
+        weight = object_weight(obj, params.object_density)
+        loads = weight_loads(weight, np.array(self.R_WOs), obj.characteristic_length)
+        return HeldLoad(loads, float(self.gripper.grip_force))
 
     def place_planes(self, obj: GraspObject, params: ReceiverParams) -> np.ndarray | None:
         """The table planes of `obj` at its final orientations (`place_clearance`), or None
@@ -511,6 +535,7 @@ class ReceiverPlanner:
                 )
 
             place_checks = [can_place]
+        held = self.held_load(obj, params)
         if not params.avoid_hander:  # planned on the object alone (the baseline)
             return close_and_score(
                 self.closer,
@@ -520,6 +545,7 @@ class ReceiverPlanner:
                 params.k,
                 params.gws,
                 checks=[*ik_checks, *place_checks, *rim_checks],
+                held=held,
                 **reach,
             )
         sweep_checks = [self._sweep_check(hander, params)] if params.sweep_clearance > 0 else []
@@ -532,6 +558,7 @@ class ReceiverPlanner:
             params.gws,
             body=ObjectWithObstacle(obj, hander),
             checks=[*ik_checks, *place_checks, clear_of_hander, *sweep_checks, *rim_checks],
+            held=held,
             **reach,
         )
 

@@ -71,6 +71,7 @@ METHODS: dict[str, Method] = {
                 "hull_penalized": False,
                 "avoid_hander": False,
                 "place_clear": False,
+                "hold_weight": False,
             },
         ),
         Method(
@@ -90,9 +91,10 @@ METHODS: dict[str, Method] = {
         ),
         Method(
             "no-weight-hold",
-            "Algorithm 1 without the weight check (HanderParams.hold_weight False): the "
-            "thesis' GWS re-rank alone",
+            "Algorithm 1 without the weight checks (HanderParams and ReceiverParams "
+            "hold_weight False): the thesis' GWS re-rank alone",
             hander={"hold_weight": False},
+            receiver={"hold_weight": False},
         ),
     )
 }

@@ -163,7 +163,8 @@ def plan_for_pose(
 
     The hander's IK at the handoff pose is checked with the palm backed off by the
     executive's own retreat (`handoff_retreat` = `retreat_distance`); the receivers are
-    planned with `receiver_overrides`, as the searches on the held object are."""
+    planned with `receiver_overrides`, as the searches on the held object are; both weigh
+    the object at the simulator's density (`SimParams.density`)."""
     hander = HanderPlanner.from_scene(scene, HANDER)
     receiver = ReceiverPlanner.from_scene(scene, RECEIVER)
     return plan_handoff(
@@ -176,13 +177,14 @@ def plan_for_pose(
             k=params.k_hander,
             seed=params.seed,
             handoff_retreat=params.retreat_distance,
+            object_density=params.sim.density,
         ),
         ReceiverParams(
             n_iterations=params.n_receiver,
             k=params.k_receiver,
             seed=params.seed,
             target_angle=scene.target_angle(),
-            **params.receiver_overrides,
+            **{"object_density": params.sim.density, **params.receiver_overrides},
         ),
         None,
         params.workers,
@@ -867,7 +869,7 @@ class HandoffExecutive:
                         p_WO - self.scene.arm(HANDER).X_WB[:3, 3],
                         p_WO - self.scene.arm(RECEIVER).X_WB[:3, 3],
                     ),
-                    **p.receiver_overrides,
+                    **{"object_density": p.sim.density, **p.receiver_overrides},
                 ),
                 warm,
                 X_WO if p.replan_ik else None,
