@@ -25,9 +25,12 @@ PINNED = {
     # present, so the hander grasps differ (and so do their receivers). With
     # handoff_ik=False the plans were still the issue-14 pins when these were recorded.
     "cube": [
-        (37.41348160311054, 0.06360720596036118, -0.16944173456587416, -0.05291726430275649,
+        # stop 23 (receivers must hold the weight, `ReceiverParams.hold_weight`):
+        # re-recorded deliberately; this hander grasp's receiver of cost 14.5 needs 65 N
+        # of the KG-3's 40 N (CANNOT_HOLD_WEIGHT) and the one of cost 21.6 takes its place
+        (37.41348160311054, 0.06360720596036118, -0.17131415080163404, -0.05385347242063643,
          [-0.100529, -0.004102, 0.037942],
-         [20.87140650386947, 14.507199632424898, 13.73856243821597]),
+         [20.87140650386947, 21.6132873048197, 13.73856243821597]),
         (41.12682985267345, 0.10398982793249999, -0.44778402941836254, -0.17189710074293127,
          [-0.102631, -0.001679, 0.022686],
          [14.101645837350997, 12.143952756083038]),
