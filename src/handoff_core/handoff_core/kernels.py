@@ -466,6 +466,18 @@ def receiver_costs(c_h, p_h, p_r, g_h, X, target, k_dg, k_ag):
 
 
 @njit(cache=True)
+def samples_in(q, R, cols, indptr, rows, vals, U, mono, g, out):
+    """The collision samples of one grasp (q `(nj,)`, X_OG = R `(4, 4)`) into `out (ns, 3)`
+    in O; `U`, `mono`, `g`: work buffers, `mono` left holding q's monomials."""
+    _monomials(q, cols, U, mono)
+    _apply(mono, indptr, rows, vals, g)
+    for i in range(out.shape[0]):
+        px, py, pz = g[3 * i], g[3 * i + 1], g[3 * i + 2]
+        for r in range(3):
+            out[i, r] = px * R[r, 0] + py * R[r, 1] + pz * R[r, 2] + R[r, 3]
+
+
+@njit(cache=True)
 def surface_points(X, q, cols, indptr, rows, vals):
     """Collision samples `(B, ns, 3)` in O of grasps X_OG `(B, 4, 4)`, q `(B, nj)`."""
     B, nj = q.shape
@@ -475,13 +487,7 @@ def surface_points(X, q, cols, indptr, rows, vals):
     mono = np.empty(cols.shape[0])
     g = np.empty(3 * ns)
     for b in range(B):
-        _monomials(q[b], cols, U, mono)
-        _apply(mono, indptr, rows, vals, g)
-        R = X[b]
-        for i in range(ns):
-            px, py, pz = g[3 * i], g[3 * i + 1], g[3 * i + 2]
-            for r in range(3):
-                out[b, i, r] = px * R[r, 0] + py * R[r, 1] + pz * R[r, 2] + R[r, 3]
+        samples_in(q[b], X[b], cols, indptr, rows, vals, U, mono, g, out[b])
     return out
 
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from handoff_core.kernels import _apply, _inside, _monomials
+from handoff_core.kernels import _apply, _inside, samples_in
 
 
 @njit(cache=True)
@@ -72,9 +72,8 @@ def receiver_collisions(
     B, nj = q.shape
     ns = (indptr.shape[0] - 1) // 3
     bad = np.zeros(B, dtype=np.bool_)
-    U = np.empty(3 * nj + 1)
-    mono = np.empty(cols.shape[0])
-    g = np.empty(3 * ns)
+    work = np.empty(3 * nj + 1), np.empty(cols.shape[0]), np.empty(3 * ns)
+    mono = work[1]
     p = np.empty((ns, 3))
     flat = np.empty(pose_indptr.shape[0] - 1)
     X_OS = np.empty((shape_link.shape[0], 4, 4))
@@ -82,14 +81,9 @@ def receiver_collisions(
     r2 = radius * radius
     h_r2 = (h_radius + clearance) ** 2
     for b in range(B):
-        _monomials(q[b], cols, U, mono)
-        _apply(mono, indptr, rows, vals, g)
         R = X[b]
+        samples_in(q[b], R, cols, indptr, rows, vals, work[0], mono, work[2], p)
         for i in range(ns):
-            px, py, pz = g[3 * i], g[3 * i + 1], g[3 * i + 2]
-            p[i, 0] = px * R[0, 0] + py * R[0, 1] + pz * R[0, 2] + R[0, 3]
-            p[i, 1] = px * R[1, 0] + py * R[1, 1] + pz * R[1, 2] + R[1, 3]
-            p[i, 2] = px * R[2, 0] + py * R[2, 1] + pz * R[2, 2] + R[2, 3]
             if _inside(p[i, 0], p[i, 1], p[i, 2], r2, center, half, kind, prm, table, margin):
                 bad[b] = True
                 break
