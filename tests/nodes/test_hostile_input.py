@@ -735,7 +735,9 @@ def valid_request(service: str, hander_grasp):
     request.deadline = ANSWER
     if service == "plan_handoff":
         return request
-    r = EvaluateReceiverGrasps.Request(object=request.object, n_receiver=2000, k_receiver=1)
+    # n_r = 6,000: at 2,000 the cube grasp's pool of 24 closed receivers held none that
+    # both closes in force closure and holds the cube's weight (ReceiverParams.hold_weight)
+    r = EvaluateReceiverGrasps.Request(object=request.object, n_receiver=6000, k_receiver=1)
     r.hander_grasp = hander_grasp
     r.target_angle = math.nan
     r.deadline = ANSWER
