@@ -149,11 +149,14 @@ class HanderCostModel:
         None for the numpy backend and for other subclasses (their cost or test differ)."""
         if type(self) is not HanderCostModel or self.backend != "compiled":
             return None
-        cost = (*self._shape_args, self._vertices, self.vertex_k, self._pairs,
-                self._weights, *self._vertex_grid)  # fmt: skip
         collision = (*self._surface_args, *self._table_args, *self._shape_args,
                      *self._inside_args)  # fmt: skip
-        return self._pose_args, cost, collision, None
+        return self._pose_args, self._cost_args(), collision, None
+
+    def _cost_args(self) -> tuple:
+        """The arguments of `kernels.hander_costs` after the contacts (eq 3.1's C_h)."""
+        return (*self._shape_args, self._vertices, self.vertex_k, self._pairs,
+                self._weights, *self._vertex_grid)  # fmt: skip
 
     def contacts_in_object(self, X_OG: np.ndarray, q: np.ndarray):
         """Virtual contacts `p_OC`, `n_OC` `(B, nc, 3)` in O."""
@@ -207,10 +210,7 @@ class HanderCostModel:
         p_OC, n_OC = self.contacts_in_object(X_OG, q) if contacts is None else contacts
         if self.backend == "compiled":
             p_OC, n_OC = np.ascontiguousarray(p_OC), np.ascontiguousarray(n_OC)
-            c_h, _ = kernels.hander_costs(
-                p_OC, n_OC, *self._shape_args, self._vertices, self.vertex_k, self._pairs,
-                self._weights, *self._vertex_grid,
-            )  # fmt: skip
+            c_h, _ = kernels.hander_costs(p_OC, n_OC, *self._cost_args())
             return c_h, p_OC
         closest: ClosestPoints = self.obj.closest_points(p_OC)
         d_sorted = (
@@ -324,9 +324,7 @@ class ReceiverCostModel(HanderCostModel):
         eq 3.6's pair terms and `pair_kernels.receiver_collisions`; None otherwise."""
         if type(self) is not ReceiverCostModel or self.backend != "compiled":
             return None
-        cost = (*self._shape_args, self._vertices, self.vertex_k, self._pairs,
-                self._weights, *self._vertex_grid)  # fmt: skip
-        return self._pose_args, cost, self._pair_collision_args, self._pair_cost_args
+        return self._pose_args, self._cost_args(), self._pair_collision_args, self._pair_cost_args
 
     def collides(self, X_OG: np.ndarray, q: np.ndarray) -> np.ndarray:
         """`(B,)` bool: receiver inside the object, or the grippers within `clearance`.

@@ -43,16 +43,16 @@ def _shape_poses(X, flat, shape_link, X_LS, out):
     poses' top three rows, 12 per link (`GripperModel.link_poses`)."""
     for s in range(shape_link.shape[0]):
         o = 12 * shape_link[s]
-        for r in range(3):
-            for k in range(4):
-                # (X_GL X_LS)[r, k], then X_OG times it
-                v0 = flat[o + 0] * X_LS[s, 0, k] + flat[o + 1] * X_LS[s, 1, k]
-                v0 += flat[o + 2] * X_LS[s, 2, k] + flat[o + 3] * X_LS[s, 3, k]
-                v1 = flat[o + 4] * X_LS[s, 0, k] + flat[o + 5] * X_LS[s, 1, k]
-                v1 += flat[o + 6] * X_LS[s, 2, k] + flat[o + 7] * X_LS[s, 3, k]
-                v2 = flat[o + 8] * X_LS[s, 0, k] + flat[o + 9] * X_LS[s, 1, k]
-                v2 += flat[o + 10] * X_LS[s, 2, k] + flat[o + 11] * X_LS[s, 3, k]
-                v3 = X_LS[s, 3, k]
+        for k in range(4):
+            # column k of X_GL X_LS, then X_OG times it
+            v0 = flat[o + 0] * X_LS[s, 0, k] + flat[o + 1] * X_LS[s, 1, k]
+            v0 += flat[o + 2] * X_LS[s, 2, k] + flat[o + 3] * X_LS[s, 3, k]
+            v1 = flat[o + 4] * X_LS[s, 0, k] + flat[o + 5] * X_LS[s, 1, k]
+            v1 += flat[o + 6] * X_LS[s, 2, k] + flat[o + 7] * X_LS[s, 3, k]
+            v2 = flat[o + 8] * X_LS[s, 0, k] + flat[o + 9] * X_LS[s, 1, k]
+            v2 += flat[o + 10] * X_LS[s, 2, k] + flat[o + 11] * X_LS[s, 3, k]
+            v3 = X_LS[s, 3, k]
+            for r in range(3):
                 out[s, r, k] = X[r, 0] * v0 + X[r, 1] * v1 + X[r, 2] * v2 + X[r, 3] * v3
         out[s, 3, 0], out[s, 3, 1], out[s, 3, 2], out[s, 3, 3] = 0.0, 0.0, 0.0, 1.0
 
