@@ -17,6 +17,7 @@
     gws_mu: 0.5                   # Coulomb friction of the GWS cones
     gws_cone_edges: 8
     hold_weight: true             # refuse grasps the grip force cannot lift the object with
+    physics_trial: false          # try each grasp in PyBullet (hand alone, lift) before accepting it
     object_density: 500.0         # kg/m^3, for the object's weight
     progress_period: 1.0          # s between progress log lines
     # Algorithm 1 steps 3-7 (PlanHandoff.evaluate_pairs): receiver services, round-robin;

@@ -77,9 +77,17 @@ PARAMETERS = [
         "handoff_core.weight_load).",
     ),
     ParameterSpec(
+        "physics_trial",
+        HanderParams().physics_trial,
+        "Try each grasp that passes the other checks in PyBullet before accepting it: the "
+        "hand alone closes on the object resting on a table top and lifts it, refusing the "
+        "grasps that leave the object behind or drop it (DROPS_IN_SIMULATION; "
+        "handoff_core.sim.grasp_trial).",
+    ),
+    ParameterSpec(
         "object_density",
         HanderParams().object_density,
-        "Density of the object [kg/m^3] for its weight (hold_weight).",
+        "Density of the object [kg/m^3] for its weight (hold_weight, physics_trial).",
         1.0,
         30_000.0,
     ),
@@ -161,6 +169,7 @@ class HanderGraspPlannerNode(Node):
             weights=parameters.weights_from(p, WEIGHTS),
             handoff_ik=p["handoff_ik"],
             hold_weight=p["hold_weight"],
+            physics_trial=p["physics_trial"],
             object_density=p["object_density"],
         )
         try:

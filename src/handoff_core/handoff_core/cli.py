@@ -1,7 +1,7 @@
 """The `handoff` command: everything the nodes do, without ROS.
 
     handoff plan --object cube [--n-hander 70000] [--k-hander 6] [--seed 0]
-                 [--handoff-ik {on,off}] [--json]
+                 [--handoff-ik {on,off}] [--physics-trial {on,off}] [--json]
     handoff demo
 
 Exit status: 0 on success, 1 when planning found no grasp, 2 on bad input
@@ -109,6 +109,13 @@ def _add_plan_arguments(parser: argparse.ArgumentParser) -> None:
         "the final filter (off: at the pick only, as in the thesis)",
     )
     parser.add_argument(
+        "--physics-trial",
+        choices=("on", "off"),
+        default="on" if hander.physics_trial else "off",
+        help="try each grasp in the simulator before accepting it: the hand alone closes on the "
+        "object on a table top and lifts it (off: the planner's checks alone)",
+    )
+    parser.add_argument(
         "--target-angle",
         type=float,
         default=None,
@@ -142,7 +149,10 @@ def hander_params(args: argparse.Namespace) -> HanderParams:
 
     weights = HeuristicWeights(**_options(args, {w: w for w in WEIGHT_OPTIONS}))
     return HanderParams(
-        **_options(args, HANDER_OPTIONS), weights=weights, handoff_ik=args.handoff_ik == "on"
+        **_options(args, HANDER_OPTIONS),
+        weights=weights,
+        handoff_ik=args.handoff_ik == "on",
+        physics_trial=args.physics_trial == "on",
     )
 
 
@@ -209,6 +219,12 @@ def _table(plan: HandoffPlan, what: str, header: str, row: Callable[[RankedGrasp
         lines.append(
             f"of which {plan.stats['handoff_ik_rejected']:.0f} NO_IK at the handoff pose "
             "(--handoff-ik on)"
+        )
+    if plan.stats.get("physics_trials"):
+        lines.append(
+            f"tried in the simulator: {plan.stats['physics_trials']:.0f}, of which "
+            f"{plan.stats.get('physics_dropped', 0):.0f} dropped the object "
+            f"({plan.timing.get('physics_trial', 0.0):.2f} s; --physics-trial on)"
         )
     if plan.shortfall:
         lines.append(plan.shortfall)

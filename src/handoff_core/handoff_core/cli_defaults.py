@@ -35,12 +35,15 @@ METHOD_NAMES = (
     "no-hull-penalty",
     "no-pair-heuristics",
     "no-weight-hold",
+    "physics-trial",
 )
 """The keys of `handoff_core.evaluation.methods.METHODS`, in its order."""
 
-HANDER = SimpleNamespace(n_iterations=70_000, k=6, n_chains=32, seed=0, handoff_ik=True)
+HANDER = SimpleNamespace(
+    n_iterations=70_000, k=6, n_chains=32, seed=0, handoff_ik=True, physics_trial=False
+)
 """Defaults of `handoff_core.params.HanderParams` (n_h, K_h, chains, seed, IK at the
-handoff pose)."""
+handoff pose, the grasp trial in the simulator)."""
 
 RECEIVER = SimpleNamespace(n_iterations=70_000, k=6)
 """Defaults of `handoff_core.params.ReceiverParams` (n_r, K_r)."""

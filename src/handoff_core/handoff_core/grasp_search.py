@@ -265,6 +265,7 @@ def close_and_score(
     arm_joint_names: Sequence[str] = (),
     checks: Sequence[Check] = (),
     held: HeldLoad | None = None,
+    trial: Callable[[GraspResult], Rejection | None] | None = None,
 ) -> ScoredGrasps:
     """Close, score and check `pre_grasps` (states of `space` and costs, best first) until `k` pass.
 
@@ -272,9 +273,10 @@ def close_and_score(
     the receiver passes `obstacles.ObjectWithObstacle`) and the table top `table_O`
     (n_O, h) in O; retreats are measured against `obj`. `arm` gives each candidate
     its arm joints (None: no arm, every candidate counts as reachable); `checks`
-    run in order, then (GWS scored) the force-closure test and, with `held`, the load
-    test (`holds_load`); the first failing one rejects the candidate (a candidate
-    rejected by a check keeps epsilon = 0).
+    run in order, then (GWS scored) the force-closure test, with `held` the load
+    test (`holds_load`) and last `trial` (the dearest: `sim.grasp_trial`, the grasp in
+    physics); the first failing one rejects the candidate (a candidate rejected by a
+    check keeps epsilon = 0).
     """
     gripper = closer.gripper
     X_all, a_all = space.to_grasps(pre_grasps.states)
@@ -307,6 +309,8 @@ def close_and_score(
             rejection = force_closure(grasp)
             if rejection is None and held is not None:
                 rejection = holds_load(grasp, held)
+            if rejection is None and trial is not None:
+                rejection = trial(grasp)
         if rejection is None:
             out.accepted.append(grasp)
         else:

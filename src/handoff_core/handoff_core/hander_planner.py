@@ -202,6 +202,8 @@ class HanderPlanner:
             return not handoff_ik or handoff_solution(s) is not None
 
         timing["annealing"] = timing["closing_and_gws"] = 0.0
+        tally: dict[str, float] = {}
+        trial = self._physics_trial(obj, X_BO, params, tally)
 
         def search(run_params: HanderParams) -> AnnealResult:
             t = time.perf_counter()
@@ -272,6 +274,7 @@ class HanderPlanner:
                 arm_joint_names=[] if self.arm is None else list(self.arm.joint_names),
                 checks=checks,
                 held=held,
+                trial=trial,
             )
             n_closed += scored.n_closed
             timing["closing_and_gws"] += time.perf_counter() - t
@@ -292,9 +295,14 @@ class HanderPlanner:
                     )
             return result
 
-        outcome = search_until_k(params, search_checked, close, space.periodic)
+        try:
+            outcome = search_until_k(params, search_checked, close, space.periodic)
+        finally:
+            if trial is not None:
+                trial.close()
         scored = outcome.scored
         accepted = sorted(scored.accepted, key=lambda g: g.quality, reverse=True)
+        timing["physics_trial"] = tally.get("physics_trial", 0.0)
         timing["total"] = time.perf_counter() - t_start
         return HandoffPlan(
             object_name=obj.name,
@@ -318,9 +326,27 @@ class HanderPlanner:
                 "handoff_ik": int(handoff_ik),
                 "handoff_ik_solves": n_handoff["solves"],
                 "handoff_ik_rejected": n_handoff["rejected"],
+                "physics_trials": int(tally.get("physics_trials", 0)),
+                "physics_dropped": int(tally.get("physics_dropped", 0)),
             },
             shortfall=outcome.shortfall,
         )
+
+    def _physics_trial(self, obj: GraspObject, X_BO: np.ndarray, params: HanderParams, tally: dict):
+        """The `close_and_score` trial of `params.physics_trial` (None when off): the hand
+        alone closes on the object resting on the table top at X_WO = X_WB X_BO
+        (`sim.grasp_trial`), with a `close()` that frees its simulator."""
+        if not params.physics_trial:
+            return None
+        from handoff_core.sim.grasp_trial import GraspTrial, GraspTrialParams, trial_check
+        from handoff_core.sim.world import SimParams
+
+        sim = GraspTrial(
+            self.gripper, obj, GraspTrialParams(sim=SimParams(density=params.object_density))
+        )
+        check = trial_check(sim, self.X_WB @ X_BO, "table", tally)
+        check.close = sim.close
+        return check
 
     def _penetration_check(self, _i: int, _grasp: GraspResult, depth: float) -> Rejection | None:
         """PENETRATES_OBJECT when the closed gripper is deeper in the object than tolerated."""

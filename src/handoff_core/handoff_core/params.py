@@ -183,6 +183,14 @@ class HanderParams(SearchParams):
       `grip_force` of total normal force (`weight_load`; CANNOT_HOLD_WEIGHT otherwise),
       the object filled at `object_density` [kg/m^3] (the simulator's default); False:
       the thesis' GWS re-rank alone.
+    - `physics_trial`: a grasp that passes every other check is tried in the simulator
+      before it is accepted (`sim.grasp_trial`: the hand alone closes on the object
+      resting on a table top and lifts it; DROPS_IN_SIMULATION when the object stays
+      behind or falls out), the object filled at `object_density`. Off by default: in
+      the evaluation it caught 6 of the 11 hander grasps that did not lift the object,
+      but the grasps that replaced them failed later in the handoff as often (21 of the
+      same 54 trials succeeded with it and without it), and each trial costs about
+      0.2 s of planning.
     """
 
     ik_check_interval: int = 500
@@ -193,15 +201,16 @@ class HanderParams(SearchParams):
     handoff_retreat: float = 0.08
     hold_weight: bool = True
     object_density: float = OBJECT_DENSITY
+    physics_trial: bool = False
 
     def validate(self) -> None:
-        """`SearchParams.validate`, `rank_by` one of `RANK_KEYS`, `handoff_ik` a boolean."""
+        """`SearchParams.validate`, `rank_by` one of `RANK_KEYS`, the switches booleans."""
         super().validate()
         if self.rank_by not in RANK_KEYS:
             raise ParameterError(
                 "rank_by", f"rank_by must be one of {', '.join(RANK_KEYS)}, got {self.rank_by!r}"
             )
-        for name in ("handoff_ik", "hold_weight"):
+        for name in ("handoff_ik", "hold_weight", "physics_trial"):
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(
                     name, f"{name} must be True or False, got {getattr(self, name)!r}"

@@ -36,6 +36,7 @@ class RejectionCode(enum.IntEnum):
     NO_CANDIDATE = 5
     CANNOT_HOLD_WEIGHT = 6
     CANNOT_PLACE = 7
+    DROPS_IN_SIMULATION = 8
     # motion planning
     GOAL_COLLISION = 10
     START_COLLISION = 11

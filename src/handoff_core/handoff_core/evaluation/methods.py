@@ -96,6 +96,12 @@ METHODS: dict[str, Method] = {
             hander={"hold_weight": False},
             receiver={"hold_weight": False},
         ),
+        Method(
+            "physics-trial",
+            "Algorithm 1 with the hander's grasps tried in the simulator before they are "
+            "accepted (HanderParams.physics_trial True)",
+            hander={"physics_trial": True},
+        ),
     )
 }
 """Every method by name, the thesis first."""
