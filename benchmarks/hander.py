@@ -15,6 +15,10 @@
   hander gripper over the object's top): the compiled block loop (`annealing_block`)
   against the step-by-step loop in the same process, alternated, median of `RUNS`, and
   whether both gave the same run.
+- The grasp trial in the simulator (`HanderParams.physics_trial`, off by default): the
+  hander plan of each Table 5.1 object with it on, the trials it ran and the grasps they
+  dropped, its wall time per trial, and the plan's time against the plan without it
+  (one run each, alternated).
 """
 
 from __future__ import annotations
@@ -208,6 +212,32 @@ def loops(scene) -> None:
             )
 
 
+def physics_trials(planner: HanderPlanner, scene) -> None:
+    print(f"grasp trial in the simulator (physics_trial), hander plan at n_h = {N_H}, K_h = 6")
+    print(
+        f"{'object':>22} {'trials':>6} {'dropped':>7} {'s/trial':>7} {'plan on [s]':>11} "
+        f"{'plan off [s]':>12} {'ratio':>6}"
+    )
+    per_trial = []
+    for name in KNOWN_OBJECT_IDS:
+        obj = load_object(name)
+        X_BO = object_pose(scene, obj)
+        walls = {}
+        for on in (False, True):
+            start = time.perf_counter()
+            plan = planner.plan(obj, X_BO, HanderParams(n_iterations=N_H, seed=0, physics_trial=on))
+            walls[on] = time.perf_counter() - start
+        n = plan.stats["physics_trials"]
+        each = plan.timing["physics_trial"] / n if n else float("nan")
+        per_trial += [each] if n else []
+        print(
+            f"{name:>22} {n:>6} {plan.stats['physics_dropped']:>7} {each:>7.2f} "
+            f"{walls[True]:>11.2f} {walls[False]:>12.2f} {walls[True] / walls[False]:>5.1f}x"
+        )
+    if per_trial:
+        print(f"median {statistics.median(per_trial):.2f} s of wall time per trial")
+
+
 def main() -> None:
     scale = print_yardstick()
     scene = load_scene()
@@ -215,6 +245,7 @@ def main() -> None:
     plans(planner, scene, scale)
     loops(scene)
     chains(scene)
+    physics_trials(planner, scene)
     print_yardstick()
 
 
