@@ -8,7 +8,9 @@ executor is the standard interface the local pool already uses, so one code path
 both, and `distributed.LocalCluster` starts a real multi-process cluster in a test.
 
 Each group (object, method, seed) is planned once (`trial.plan_group`, its plan written
-to `DIR/plans/`), then its trials are submitted (`trial.run_trial`). The main process
+to `DIR/plans/`), then its trials are submitted (`trial.run_trial`), each task in a fresh
+fork of its worker (`isolated`), so a trial's outcome does not depend on the tasks its
+worker ran before it. The main process
 alone writes the store; at most two tasks per worker are in flight, trials of planned
 groups before new plans, so results arrive from the start. Trials already in the store
 are skipped (resumption); a group whose trials are all there is not planned again.
@@ -25,7 +27,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 
-from handoff_core.evaluation import trial
+from handoff_core.evaluation import isolated, trial
 from handoff_core.evaluation.spec import EvaluationError, TrialSpec, groups
 from handoff_core.evaluation.store import ResultStore
 from handoff_core.evaluation.yardstick import yardstick
@@ -158,11 +160,11 @@ def run(
             ):
                 if ready:
                     spec, planned = ready.popleft()
-                    f = executors.executor.submit(trial.run_trial, spec, planned)
+                    f = executors.executor.submit(isolated.run_trial, spec, planned)
                     pending[f] = ("trial", spec)
                 else:
                     members = waiting_groups.popleft()
-                    pending[executors.executor.submit(trial.plan_group, members[0])] = (
+                    pending[executors.executor.submit(isolated.plan_group, members[0])] = (
                         "plan",
                         members,
                     )
