@@ -295,11 +295,7 @@ class HanderPlanner:
                     )
             return result
 
-        try:
-            outcome = search_until_k(params, search_checked, close, space.periodic)
-        finally:
-            if trial is not None:
-                trial.close()
+        outcome = search_until_k(params, search_checked, close, space.periodic)
         scored = outcome.scored
         accepted = sorted(scored.accepted, key=lambda g: g.quality, reverse=True)
         timing["physics_trial"] = tally.get("physics_trial", 0.0)
@@ -335,7 +331,7 @@ class HanderPlanner:
     def _physics_trial(self, obj: GraspObject, X_BO: np.ndarray, params: HanderParams, tally: dict):
         """The `close_and_score` trial of `params.physics_trial` (None when off): the hand
         alone closes on the object resting on the table top at X_WO = X_WB X_BO
-        (`sim.grasp_trial`), with a `close()` that frees its simulator."""
+        (`sim.grasp_trial`; each trial builds and frees its own simulator)."""
         if not params.physics_trial:
             return None
         from handoff_core.sim.grasp_trial import GraspTrial, GraspTrialParams, trial_check
@@ -344,9 +340,7 @@ class HanderPlanner:
         sim = GraspTrial(
             self.gripper, obj, GraspTrialParams(sim=SimParams(density=params.object_density))
         )
-        check = trial_check(sim, self.X_WB @ X_BO, "table", tally)
-        check.close = sim.close
-        return check
+        return trial_check(sim, self.X_WB @ X_BO, "table", tally)
 
     def _penetration_check(self, _i: int, _grasp: GraspResult, depth: float) -> Rejection | None:
         """PENETRATES_OBJECT when the closed gripper is deeper in the object than tolerated."""

@@ -190,7 +190,7 @@ class HanderParams(SearchParams):
       the evaluation it caught 6 of the 11 hander grasps that did not lift the object,
       but the grasps that replaced them failed later in the handoff as often (21 of the
       same 54 trials succeeded with it and without it), and each trial costs about
-      0.2 s of planning.
+      0.3 s of planning (0.28-0.47 s, `make bench BENCH=hander`).
     """
 
     ik_check_interval: int = 500

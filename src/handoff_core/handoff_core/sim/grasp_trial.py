@@ -112,11 +112,12 @@ class _FloatingHand:
     HOLD_FORCE = 2000.0
     """N: the constraint's force limit, far above any finger's."""
 
-    def __init__(self, client, gripper: GripperModel) -> None:
+    def __init__(self, client, gripper: GripperModel, urdf_text: str) -> None:
+        """`urdf_text`: the gripper's URDF alone (`robot_description.gripper_urdf_text`)."""
         self.client = client
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / f"{gripper.name}.urdf"
-            path.write_text(gripper_urdf_text(gripper))
+            path.write_text(urdf_text)
             self.id = client.loadURDF(str(path), flags=client.URDF_USE_INERTIA_FROM_FILE)
         self.joint_index: dict[str, int] = {}
         self.link_names = {-1: gripper.palm_link}
@@ -188,6 +189,7 @@ class GraspTrial:
         self.mu_object = sim.mu_object or gripper.friction
         extent = float(np.ptp(obj.vertices, axis=0).max())
         self._table_size = np.array([4 * extent + 0.5, 4 * extent + 0.5, TABLE_THICKNESS])
+        self._urdf_text = gripper_urdf_text(gripper)  # once: every trial loads the same hand
         self.client = None
 
     def _build(self, X_WO: np.ndarray, table: bool) -> None:
@@ -200,7 +202,7 @@ class GraspTrial:
         c.setPhysicsEngineParameter(
             fixedTimeStep=sim.time_step, numSolverIterations=sim.solver_iterations
         )
-        self.hand = _FloatingHand(c, self.gripper)
+        self.hand = _FloatingHand(c, self.gripper, self._urdf_text)
         self.controller = GripperController(self.hand, self.gripper, self.finger_force, sim.gripper)
         self.body = ObjectBody(c, self.obj, X_WO, sim.density, self.mu_object)
         if table:
@@ -262,8 +264,8 @@ class GraspTrial:
             t += p.sim.gripper.stall_time
         q_closed = self.controller.positions()
         touching = self.contact_links()
-        X_GO_start = invert_pose(self.hand.palm_pose()) @ self.body.pose()
-        z_start = self.body.pose()[2, 3]
+        X_WO_start = self.body.pose()
+        X_GO_start = invert_pose(self.hand.palm_pose()) @ X_WO_start
         if pin is not None:
             c.removeConstraint(pin)
         else:
@@ -276,8 +278,9 @@ class GraspTrial:
                 self.hand.move(X_up)
                 self._step(dt)
         self._step(p.hold_time)
-        X_GO_end = invert_pose(self.hand.palm_pose()) @ self.body.pose()
-        lift = float(self.body.pose()[2, 3] - z_start) if pin is None else 0.0
+        X_WO_end = self.body.pose()
+        X_GO_end = invert_pose(self.hand.palm_pose()) @ X_WO_end
+        lift = float(X_WO_end[2, 3] - X_WO_start[2, 3]) if pin is None else 0.0
         slip = float(np.linalg.norm(X_GO_end[:3, 3] - X_GO_start[:3, 3]))
         links = self.contact_links()
         if not touching:
