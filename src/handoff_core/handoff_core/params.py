@@ -31,10 +31,12 @@ RANK_KEYS = ("Q_p", "q_h")
 OBJECT_DENSITY = 500.0
 """kg/m^3: the objects' density, the planner's and the simulator's
 (`sim.bodies.DEFAULT_DENSITY`): packed cardboard or softwood (pine 350-550 kg/m^3)."""
-SWEEP_CLEARANCE = 0.01
+SWEEP_CLEARANCE = 0.005
 """m: the distance a hand's fingers keep from the other hand while the receiver closes and
 the hander opens (`ExecutionParams.sweep_padding`; `ReceiverParams.sweep_clearance` makes
-the same check in the receiver planner)."""
+the same check in the receiver planner). 5 mm: at 1 cm the executive refused every
+receiver of the sphere (0 of 18 handoffs; 3 of 18 at 5 mm and at 3 mm), and the
+physics still judges whether the arms touch."""
 SWEEP_SAMPLES = 7
 """Finger postures checked along a closing or opening sweep, both ends included."""
 
