@@ -70,3 +70,54 @@ def test_table_stops_fingers(gripper):
         if len(p_L) and link > 0:
             p_O = transform_points(X_OG[0] @ X_GL[link], p_L)
             assert (p_O @ table[0]).min() >= table[1] - 1e-3
+
+
+def test_one_query_for_many_postures_is_each_posture_s_own_test(gripper):
+    """`close` checks a finger's next motor steps in one closest-point query: each sample's
+    answer is its own, so the verdicts are those of one posture and one link at a time."""
+    obj = load_object("cube")
+    closer = FingerCloser(gripper)
+    X_OG = palm_facing_down(obj.half_extents[2] + 0.02)
+    table = (np.array([0.0, 0.0, 1.0]), -obj.half_extents[2])
+    rng = np.random.default_rng(3)
+    postures = list(
+        rng.uniform(gripper.joint_lower, gripper.joint_upper, (12, len(gripper.q_open)))
+    )
+    links = [i for i, p in enumerate(closer._samples) if len(p) and i != 0]
+    together = closer._blocked_at(obj, X_OG, postures, links, table)
+    alone = np.array(
+        [
+            [closer._blocked_at(obj, X_OG, [q], [link], table)[0, 0] for link in links]
+            for q in postures
+        ]
+    )
+    X_GL = [gripper.link_poses(q) for q in postures]
+    by_hand = np.array(
+        [
+            [
+                (d := transform_points(X_OG @ X[link], closer._samples[link])) is not None
+                and (obj.closest_points(d).distances.min() < 0 or (d @ table[0]).min() < table[1])
+                for link in links
+            ]
+            for X in X_GL
+        ]
+    )
+    assert together.any() and not together.all()  # the postures test both verdicts
+    np.testing.assert_array_equal(together, alone)
+    np.testing.assert_array_equal(together, by_hand)
+
+
+def test_retreat_backs_out_to_the_first_clear_millimetre(gripper):
+    """A pre-grasp sunk into the cube moves back along -z_G in 1 mm steps to the first pose
+    whose dense samples are clear (within the tolerance): the one before it is not."""
+    obj = load_object("cube")
+    closer = FingerCloser(gripper)
+    X_sunk = palm_facing_down(0.05)  # the open fingers 3 mm deep in the 73 mm cube
+    X, moved = closer.retreat(obj, X_sunk, gripper.q_open)
+    tol = closer.params.tolerance
+    assert 0.0 < moved < 0.02
+    assert closer.contacts(obj, X, gripper.q_open)[1] <= tol
+    X_before = X.copy()
+    X_before[:3, 3] += 0.001 * X[:3, 2]
+    assert closer.contacts(obj, X_before, gripper.q_open)[1] > tol
+    np.testing.assert_allclose(X[:3, 3], X_sunk[:3, 3] - moved * X_sunk[:3, 2], atol=1e-12)

@@ -13,6 +13,7 @@ finger ends within `tolerance` of the surface without penetrating it.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +25,10 @@ from handoff_core.results import Contact
 from handoff_core.transforms import transform_points
 
 PHASE_PROXIMAL, PHASE_DISTAL, PHASE_DONE = 0, 1, 2
+CLOSE_CHUNK = 12
+"""Motor steps of a finger checked in one closest-point query (`FingerCloser.close`)."""
+RETREAT_CHUNKS = (slice(0, 1), slice(1, 6), slice(6, None))
+"""The retreat's steps checked in one query each (`FingerCloser.retreat`)."""
 PATCH_MIN_SPAN = 0.002
 """Narrowest contact patch [m] given as its corners (`FingerCloser.contacts`)."""
 
@@ -49,6 +54,21 @@ class ClosingResult:
     q: np.ndarray  # (K, nj) [rad]
     contacts: list[list[Contact]]  # per grasp, one per touching link
     penetration: np.ndarray  # (K,) [m]
+
+
+def _free_steps(
+    q: np.ndarray, delta: np.ndarray, lower: np.ndarray, upper: np.ndarray, n: int
+) -> list[np.ndarray]:
+    """Up to `n` motor steps from q (nj,): q_1 = clip(q + delta), q_2 = clip(q_1 + delta),
+    ..., ending before the first that no longer moves (the joint limits)."""
+    out, q_last = [], q
+    for _ in range(n):
+        q_next = np.clip(q_last + delta, lower, upper)
+        if np.allclose(q_next, q_last):
+            break
+        out.append(q_next)
+        q_last = q_next
+    return out
 
 
 def dense_link_samples(gripper: GripperModel, spacing: float) -> list[np.ndarray]:
@@ -90,25 +110,31 @@ class FingerCloser:
             names.index(joint_child[gripper.joint_names[j]]) if j >= 0 else -1 for j in self._distal
         ]
 
-    def _link_clearance(
+    def _blocked_at(
         self,
         obj: GraspObject,
         X_OG: np.ndarray,
-        q: np.ndarray,
-        link: int,
+        postures: Sequence[np.ndarray],
+        links: Sequence[int],
         table: tuple[np.ndarray, float] | None,
-    ) -> tuple[float, float, int]:
-        """(min object distance [m], min table clearance [m], index of the closest sample)."""
-        X_GL = self.gripper.link_poses(q)[link]
-        p_O = transform_points(X_OG @ X_GL, self._samples[link])
-        d = obj.closest_points(p_O).distances
-        i = int(np.argmin(d))
-        clearance = np.inf if table is None else float(np.min(p_O @ table[0] - table[1]))
-        return float(d[i]), clearance, i
-
-    def _blocked(self, obj, X_OG, q, link, table) -> bool:
-        d, clearance, _ = self._link_clearance(obj, X_OG, q, link, table)
-        return d < 0.0 or clearance < 0.0
+    ) -> np.ndarray:
+        """`(len(postures), len(links))` bool: link `links[j]` at finger posture
+        `postures[i]` reaches into the object (a sample at a negative distance) or below
+        the table top. One closest-point query for all of them: each point's answer is its
+        own, so this is the posture-by-posture test at the cost of one call."""
+        points, clearance = [], []
+        for q in postures:
+            X_GL = self.gripper.link_poses(q)
+            for link in links:
+                p_O = transform_points(X_OG @ X_GL[link], self._samples[link])
+                points.append(p_O)
+                clearance.append(
+                    np.inf if table is None else float(np.min(p_O @ table[0] - table[1]))
+                )
+        d = obj.closest_points(np.concatenate(points)).distances
+        starts = np.cumsum([0, *(len(p) for p in points[:-1])])
+        inside = np.minimum.reduceat(d, starts) < 0.0
+        return (inside | (np.asarray(clearance) < 0.0)).reshape(len(postures), len(links))
 
     def close(
         self,
@@ -141,29 +167,33 @@ class FingerCloser:
                     else:
                         delta[jd] = s
                         links = (self._distal_link[f],)
-                    q_new = np.clip(q[k] + delta, lower, upper)
-                    if np.allclose(q_new, q[k]):
+                    path = _free_steps(q[k], delta, lower, upper, CLOSE_CHUNK)
+                    if not path:  # at the joint limits
                         more = phase == PHASE_PROXIMAL and jd >= 0 and self._adaptive[f]
                         phase = PHASE_DISTAL if more else PHASE_DONE
                         continue
-                    hit = [
-                        link for link in links if self._blocked(obj, X_OG[k], q_new, link, table_O)
-                    ]
-                    if not hit:
-                        q[k] = q_new
+                    blocked = np.flatnonzero(
+                        self._blocked_at(obj, X_OG[k], path, links, table_O).any(axis=1)
+                    )
+                    if blocked.size == 0:
+                        q[k] = path[-1]
                         continue
+                    if blocked[0] > 0:
+                        q[k] = path[blocked[0] - 1]
+                    q_new = path[blocked[0]]
                     # Bisect the step: the largest free fraction of it.
                     lo, hi = 0.0, 1.0
                     for _ in range(self.params.bisections):
                         mid = 0.5 * (lo + hi)
                         q_mid = q[k] + mid * (q_new - q[k])
-                        if any(self._blocked(obj, X_OG[k], q_mid, link, table_O) for link in links):
+                        if self._blocked_at(obj, X_OG[k], [q_mid], links, table_O).any():
                             hi = mid
                         else:
                             lo = mid
                     q_hit = q[k] + hi * (q_new - q[k])
                     q[k] = q[k] + lo * (q_new - q[k])
-                    hit = [i for i in links if self._blocked(obj, X_OG[k], q_hit, i, table_O)]
+                    stopped = self._blocked_at(obj, X_OG[k], [q_hit], links, table_O)[0]
+                    hit = [link for link, b in zip(links, stopped, strict=True) if b]
                     if (
                         phase == PHASE_PROXIMAL
                         and hit == [self._proximal_link[f]]
@@ -194,13 +224,38 @@ class FingerCloser:
         increments up to `max_distance` [m], whose dense samples are clear of the
         object (within `tolerance`), and the distance moved; (X_OG, inf) if none is.
         """
-        X = np.array(X_OG, dtype=float)
-        z_O = X[:3, 2].copy()
-        for i in range(round(max_distance / step) + 1):
-            X[:3, 3] = X_OG[:3, 3] - i * step * z_O
-            if self.contacts(obj, X, q)[1] <= self.params.tolerance:
-                return X, i * step
+        X_OG = np.asarray(X_OG, dtype=float)
+        z_O = X_OG[:3, 2].copy()
+        n = round(max_distance / step) + 1
+        for chunk in RETREAT_CHUNKS:  # most pre-grasps are clear where they are
+            moves = list(range(n))[chunk]
+            if not moves:
+                continue
+            poses = []
+            for i in moves:
+                X = X_OG.copy()
+                X[:3, 3] = X_OG[:3, 3] - i * step * z_O
+                poses.append(X)
+            clear = np.flatnonzero(self._penetrations(obj, poses, q) <= self.params.tolerance)
+            if clear.size:
+                return poses[clear[0]], moves[clear[0]] * step
         return np.array(X_OG, dtype=float), float("inf")
+
+    def _penetrations(
+        self, obj: GraspObject, poses: Sequence[np.ndarray], q: np.ndarray
+    ) -> np.ndarray:
+        """`(len(poses),)` the deepest penetration [m] (>= 0) of the dense samples into
+        the object with the palm at each of `poses` and the fingers at q: `contacts`'
+        second value for each, in one closest-point query."""
+        X_GL = self.gripper.link_poses(q)
+        points = [
+            transform_points(X @ X_GL[link], p_L)
+            for X in poses
+            for link, p_L in enumerate(self._samples)
+            if p_L.shape[0]
+        ]
+        d = obj.closest_points(np.concatenate(points)).distances
+        return np.maximum(0.0, -d.reshape(len(poses), -1).min(axis=1))
 
     def contacts(
         self, obj: GraspObject, X_OG: np.ndarray, q: np.ndarray

@@ -125,3 +125,8 @@ class ReceiverCloser(FingerCloser):
         """Contacts and penetration [m] on the object (the union's object for a union)."""
         target = obj.obj if isinstance(obj, ObjectWithObstacle) else obj
         return super().contacts(target, X_OG, q)
+
+    def _penetrations(self, obj, poses, q: np.ndarray) -> np.ndarray:
+        """Penetrations [m] into the object (the union's object for a union), per pose."""
+        target = obj.obj if isinstance(obj, ObjectWithObstacle) else obj
+        return super()._penetrations(target, poses, q)
