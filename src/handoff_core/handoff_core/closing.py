@@ -25,8 +25,9 @@ from handoff_core.results import Contact
 from handoff_core.transforms import transform_points
 
 PHASE_PROXIMAL, PHASE_DISTAL, PHASE_DONE = 0, 1, 2
-CLOSE_CHUNK = 12
-"""Motor steps of a finger checked in one closest-point query (`FingerCloser.close`)."""
+CLOSE_CHUNK = 16
+"""Most motor steps of a finger checked in one closest-point query (`FingerCloser.close`):
+1, then twice as many after each free chunk (a pre-grasp's fingers often touch at once)."""
 RETREAT_CHUNKS = (slice(0, 1), slice(1, 6), slice(6, None))
 """The retreat's steps checked in one query each (`FingerCloser.retreat`)."""
 PATCH_MIN_SPAN = 0.002
@@ -154,7 +155,7 @@ class FingerCloser:
         for k in range(X_OG.shape[0]):
             for f in range(len(self._proximal)):
                 jp, jd = self._proximal[f], self._distal[f]
-                phase = PHASE_PROXIMAL
+                phase, chunk = PHASE_PROXIMAL, 1
                 while phase != PHASE_DONE:
                     delta = np.zeros_like(q[k])
                     s = self._direction[f] * (self._linear_step if self._prismatic[f] else step)
@@ -167,16 +168,17 @@ class FingerCloser:
                     else:
                         delta[jd] = s
                         links = (self._distal_link[f],)
-                    path = _free_steps(q[k], delta, lower, upper, CLOSE_CHUNK)
+                    path = _free_steps(q[k], delta, lower, upper, chunk)
                     if not path:  # at the joint limits
                         more = phase == PHASE_PROXIMAL and jd >= 0 and self._adaptive[f]
-                        phase = PHASE_DISTAL if more else PHASE_DONE
+                        phase, chunk = (PHASE_DISTAL if more else PHASE_DONE), 1
                         continue
                     blocked = np.flatnonzero(
                         self._blocked_at(obj, X_OG[k], path, links, table_O).any(axis=1)
                     )
                     if blocked.size == 0:
                         q[k] = path[-1]
+                        chunk = min(2 * chunk, CLOSE_CHUNK)
                         continue
                     if blocked[0] > 0:
                         q[k] = path[blocked[0] - 1]
@@ -200,7 +202,7 @@ class FingerCloser:
                         and jd >= 0
                         and self._adaptive[f]
                     ):
-                        phase = PHASE_DISTAL
+                        phase, chunk = PHASE_DISTAL, 1
                     else:
                         phase = PHASE_DONE
         contacts, penetration = [], np.zeros(X_OG.shape[0])
