@@ -91,20 +91,15 @@ def test_one_query_for_many_postures_is_each_posture_s_own_test(gripper):
             for q in postures
         ]
     )
-    X_GL = [gripper.link_poses(q) for q in postures]
-    by_hand = np.array(
-        [
-            [
-                (d := transform_points(X_OG @ X[link], closer._samples[link])) is not None
-                and (obj.closest_points(d).distances.min() < 0 or (d @ table[0]).min() < table[1])
-                for link in links
-            ]
-            for X in X_GL
-        ]
-    )
+
+    def by_hand(q, link):
+        p_O = transform_points(X_OG @ gripper.link_poses(q)[link], closer._samples[link])
+        return obj.closest_points(p_O).distances.min() < 0 or (p_O @ table[0]).min() < table[1]
+
+    reference = np.array([[by_hand(q, link) for link in links] for q in postures])
     assert together.any() and not together.all()  # the postures test both verdicts
     np.testing.assert_array_equal(together, alone)
-    np.testing.assert_array_equal(together, by_hand)
+    np.testing.assert_array_equal(together, reference)
 
 
 def test_retreat_backs_out_to_the_first_clear_millimetre(gripper):

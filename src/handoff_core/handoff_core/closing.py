@@ -243,6 +243,11 @@ class FingerCloser:
                 return poses[clear[0]], moves[clear[0]] * step
         return np.array(X_OG, dtype=float), float("inf")
 
+    def _touched(self, obj: GraspObject) -> GraspObject:
+        """The body whose contacts and penetration count (`contacts`, `_penetrations`):
+        `obj` itself (a subclass may take a part of it)."""
+        return obj
+
     def _penetrations(
         self, obj: GraspObject, poses: Sequence[np.ndarray], q: np.ndarray
     ) -> np.ndarray:
@@ -256,7 +261,7 @@ class FingerCloser:
             for link, p_L in enumerate(self._samples)
             if p_L.shape[0]
         ]
-        d = obj.closest_points(np.concatenate(points)).distances
+        d = self._touched(obj).closest_points(np.concatenate(points)).distances
         return np.maximum(0.0, -d.reshape(len(poses), -1).min(axis=1))
 
     def contacts(
@@ -270,6 +275,7 @@ class FingerCloser:
         `PATCH_MIN_SPAN` gives the patch's extreme points along its two principal axes
         instead (up to four contacts, each with its own normal).
         """
+        obj = self._touched(obj)
         X_GL = self.gripper.link_poses(q)
         found: list[Contact] = []
         deepest = 0.0

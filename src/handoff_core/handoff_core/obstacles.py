@@ -23,7 +23,6 @@ import numpy as np
 from handoff_core.closing import FingerCloser
 from handoff_core.gripper import GripperModel
 from handoff_core.objects import ClosestPoints, GraspObject
-from handoff_core.results import Contact
 from handoff_core.transforms import transform_points
 
 
@@ -121,12 +120,6 @@ class ReceiverCloser(FingerCloser):
     gripper; the reported contacts (and penetration) are those with the object.
     """
 
-    def contacts(self, obj, X_OG: np.ndarray, q: np.ndarray) -> tuple[list[Contact], float]:
-        """Contacts and penetration [m] on the object (the union's object for a union)."""
-        target = obj.obj if isinstance(obj, ObjectWithObstacle) else obj
-        return super().contacts(target, X_OG, q)
-
-    def _penetrations(self, obj, poses, q: np.ndarray) -> np.ndarray:
-        """Penetrations [m] into the object (the union's object for a union), per pose."""
-        target = obj.obj if isinstance(obj, ObjectWithObstacle) else obj
-        return super()._penetrations(target, poses, q)
+    def _touched(self, obj):
+        """The union's object for a union (contacts and penetration on the object alone)."""
+        return obj.obj if isinstance(obj, ObjectWithObstacle) else obj
