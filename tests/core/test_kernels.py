@@ -14,11 +14,13 @@ import trimesh
 from handoff_core.cost_models import HanderCostModel, ReceiverCostModel
 from handoff_core.errors import PlanningError
 from handoff_core.grasp_state import GraspStateSpace
+from handoff_core.gripper import load_gripper
 from handoff_core.hander_planner import HanderPlanner
 from handoff_core.heuristics import HeuristicWeights
 from handoff_core.objects import KNOWN_OBJECT_IDS, load_object, object_from_mesh
 from handoff_core.obstacles import HanderObstacle
 from handoff_core.params import HanderParams
+from handoff_core.paths import config_path
 from handoff_core.scene import DEFAULT_SCENE, load_scene
 from handoff_core.transforms import invert_pose
 
@@ -58,6 +60,32 @@ def test_compiled_costs_and_collisions_equal_the_reference(scene_planner, name):
     X_OG, _, q = ref.grasps(s[:50])
     np.testing.assert_allclose(fast.grasps(s[:50])[0], X_OG, atol=1e-15)
     np.testing.assert_allclose(fast.grasps(s[:50])[2], q, atol=1e-15)
+
+
+@pytest.mark.parametrize("gripper_file", ["grippers/kg3.yaml", "grippers/panda_hand.yaml"])
+def test_compiled_collisions_skip_only_links_clear_of_object_and_table(scene_planner, gripper_file):
+    """The compiled test places each link's samples by the link's pose and skips a link
+    whose samples' sphere clears the object and the table: on grasps swept out from the
+    object (so any one link may be the only one that touches), and on a table raised
+    to cut through the hands, its verdicts are the reference's."""
+    scene, _ = scene_planner
+    gripper = load_gripper(config_path(gripper_file))
+    rng = np.random.default_rng(11)
+    for name in ("cube", "large_cylinder"):
+        obj = load_object(name)
+        space = GraspStateSpace.for_grasp(obj, gripper)
+        X_BO = _pose(scene, obj)
+        n_O, h = scene.table.top_plane_in(scene.arm("hander").X_WB @ X_BO)
+        for table in ((n_O, h), (n_O, h + 0.04)):
+            models = {
+                b: HanderCostModel(obj, gripper, space, HeuristicWeights(), 8, table, backend=b)
+                for b in ("numpy", "compiled")
+            }
+            X_OG, _, q = models["numpy"].grasps(space.random(1500, rng))
+            X_OG[:, :3, 3] *= rng.uniform(0.8, 1.8, (len(X_OG), 1))
+            verdict = models["numpy"].collides(X_OG, q)
+            assert 0.1 < verdict.mean() < 0.9  # both verdicts, often
+            np.testing.assert_array_equal(models["compiled"].collides(X_OG, q), verdict)
 
 
 def test_compiled_costs_without_the_optional_terms(scene_planner):

@@ -84,10 +84,11 @@ class HanderCostModel:
             f8(g.joint_lower), f8(g.joint_upper), i8(k.contact_cols),
             *(f8(a) if a.dtype.kind == "f" else i8(a) for a in kernels.sparse_columns(k.W_contact)),
         )  # fmt: skip
-        self._surface_args = (
+        self._surface_args = (  # kernels.samples_in: link poses, then samples by link
             i8(k.mono_cols),
-            *(f8(a) if a.dtype.kind == "f" else i8(a) for a in kernels.sparse_columns(k.W_surface)),
-        )
+            *(f8(a) if a.dtype.kind == "f" else i8(a) for a in kernels.sparse_columns(k.W_pose)),
+            i8(k.surface_starts), f8(k.surface_p_L), f8(k.surface_p_LB), f8(k.surface_radius),
+        )  # fmt: skip
         ks = self.obj.kernel_shape
         self._shape_args = (int(ks.kind), f8(ks.prm), f8(ks.table))
         w = self.weights
@@ -305,8 +306,6 @@ class ReceiverCostModel(HanderCostModel):
             f8(planes).reshape(-1, 4), self.avoid_hander, self.clearance,
             f8(h.center_O), float(h.radius), f8(h.X_OS[0]), f8(h.gripper.primitives.half),
             is_cyl(h.gripper.primitives), f8(h.samples_O).reshape(-1, 3),
-            *(f8(a) if a.dtype.kind == "f" else i8(a)
-              for a in kernels.sparse_columns(self.gripper._k.W_pose)),
             i8(prim.shape_link), f8(prim.X_LS), f8(prim.half), is_cyl(prim),
         )  # fmt: skip
         w = self.weights

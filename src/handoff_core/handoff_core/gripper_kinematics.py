@@ -116,6 +116,17 @@ class KinematicsTables:
         P = np.concatenate(blocks)
         Ws = np.einsum("pkij,pj->kpi", coef[self.surface_link, :, :3, :], np.c_[P, np.ones(len(P))])
         self.W_surface = Ws.reshape(nmono, -1)
+        # The same samples in their link frames, with each link's bounding sphere of them
+        # (centre p_LB, radius): the compiled collision tests place a link's samples by its
+        # pose X_GL, and skip a link whose sphere is clear of the object and the table.
+        self.surface_starts = starts.astype(np.intp)
+        self.surface_p_L = P
+        self.surface_p_LB = np.zeros((nl, 3))
+        self.surface_radius = np.zeros(nl)
+        for i, b in enumerate(blocks):
+            if len(b):
+                self.surface_p_LB[i] = 0.5 * (b.min(axis=0) + b.max(axis=0))
+                self.surface_radius[i] = np.linalg.norm(b - self.surface_p_LB[i], axis=1).max()
 
     def monomials(self, q: np.ndarray, cols: np.ndarray | None = None) -> np.ndarray:
         """Monomials of the (1, sin, cos, q) table for a batch q `(N, nj)`: `(N, n_mono)`."""

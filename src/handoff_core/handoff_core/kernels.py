@@ -12,7 +12,9 @@ kernels do the same arithmetic in one pass per batch, row by row:
 - `hander_costs`: eq 3.1 C_h = k_d c_d + k_a c_a + k_c c_v + k_o c_o (eqs 3.2-3.5),
   with c_v's k nearest vertices among a cell's candidates (`vertex_candidates`);
 - `collisions`: the annealer's collision test (a surface sample below the table top,
-  or inside the object by more than the margin), stopping at the first bad sample;
+  or inside the object by more than the margin), stopping at the first bad sample; the
+  samples are placed link by link from the link poses (`samples_in`), and a link whose
+  samples' bounding sphere clears the object's and the table is not tested;
 - `receiver_costs`: eq 3.6 C_r, the pair terms of eqs 3.7 and 3.8 added to C_h;
 - `surface_points`: the collision samples of a batch in O (for the receiver's tests).
 
@@ -465,29 +467,53 @@ def receiver_costs(c_h, p_h, p_r, g_h, X, target, k_dg, k_ag):
     return out
 
 
+SPHERE_SLACK = 1e-9
+"""[m] by which a link's bounding sphere must clear the object's bounding sphere and the
+table before `collisions` skips the link (covers the rounding of the two placements)."""
+
+
 @njit(cache=True)
-def samples_in(q, R, cols, indptr, rows, vals, U, mono, g, out):
+def _link_in_O(R, flat, link, XL):
+    """X_OL = X_OG X_GL, top three rows, into `XL (3, 4)`: R = X_OG `(4, 4)`, `flat` the
+    link poses' top three rows, 12 per link (`GripperModel.link_poses`)."""
+    o = 12 * link
+    for r in range(3):
+        for c in range(4):
+            v = R[r, 0] * flat[o + c] + R[r, 1] * flat[o + 4 + c] + R[r, 2] * flat[o + 8 + c]
+            XL[r, c] = v + R[r, 3] if c == 3 else v
+
+
+@njit(cache=True)
+def samples_in(q, R, cols, indptr, rows, vals, starts, p_L, U, mono, flat, XL, out):
     """The collision samples of one grasp (q `(nj,)`, X_OG = R `(4, 4)`) into `out (ns, 3)`
-    in O; `U`, `mono`, `g`: work buffers, `mono` left holding q's monomials."""
+    in O: the link poses from the sparse pose table (`indptr`, `rows`, `vals` of
+    `sparse_columns(W_pose)`), then link l's samples `p_L[starts[l]:starts[l + 1]]` by
+    its pose. `U`, `mono`, `flat`, `XL`: work buffers, `mono` left holding q's monomials
+    and `flat` the link poses X_GL."""
     _monomials(q, cols, U, mono)
-    _apply(mono, indptr, rows, vals, g)
-    for i in range(out.shape[0]):
-        px, py, pz = g[3 * i], g[3 * i + 1], g[3 * i + 2]
-        for r in range(3):
-            out[i, r] = px * R[r, 0] + py * R[r, 1] + pz * R[r, 2] + R[r, 3]
+    _apply(mono, indptr, rows, vals, flat)
+    for link in range(starts.shape[0] - 1):
+        _link_in_O(R, flat, link, XL)
+        for i in range(starts[link], starts[link + 1]):
+            px, py, pz = p_L[i, 0], p_L[i, 1], p_L[i, 2]
+            for r in range(3):
+                out[i, r] = XL[r, 0] * px + XL[r, 1] * py + XL[r, 2] * pz + XL[r, 3]
 
 
 @njit(cache=True)
-def surface_points(X, q, cols, indptr, rows, vals):
-    """Collision samples `(B, ns, 3)` in O of grasps X_OG `(B, 4, 4)`, q `(B, nj)`."""
+def surface_points(X, q, cols, indptr, rows, vals, starts, p_L, p_LB, r_LB):
+    """Collision samples `(B, ns, 3)` in O of grasps X_OG `(B, 4, 4)`, q `(B, nj)`; the
+    arguments after q are `cost_models`' surface tables (`samples_in`; the spheres
+    `p_LB`, `r_LB` unused here)."""
     B, nj = q.shape
-    ns = (indptr.shape[0] - 1) // 3
+    ns = p_L.shape[0]
     out = np.empty((B, ns, 3))
     U = np.empty(3 * nj + 1)
     mono = np.empty(cols.shape[0])
-    g = np.empty(3 * ns)
+    flat = np.empty(indptr.shape[0] - 1)
+    XL = np.empty((3, 4))
     for b in range(B):
-        samples_in(q[b], X[b], cols, indptr, rows, vals, U, mono, g, out[b])
+        samples_in(q[b], X[b], cols, indptr, rows, vals, starts, p_L, U, mono, flat, XL, out[b])
     return out
 
 
@@ -527,36 +553,56 @@ def mark_inside(p_O, bad, kind, prm, table, radius, center, half, margin):
 
 @njit(cache=True)
 def collisions(
-    X, q, cols, indptr, rows, vals, has_table, n_table, h_table,
+    X, q, cols, indptr, rows, vals, starts, p_L, p_LB, r_LB, has_table, n_table, h_table,
     kind, prm, table, radius, center, half, margin,
 ):  # fmt: skip
     """`(B,)` bool: a surface sample of grasp b is below the table top or inside the object.
 
-    The samples of `surface_points`, tested one at a time: n_table . p < h_table is
-    below the table (if `has_table`), then `mark_inside`'s test; a grasp stops at its
-    first bad sample.
+    The samples of `surface_points`, link by link, tested one at a time: n_table . p <
+    h_table is below the table (if `has_table`), then `mark_inside`'s test; a grasp stops
+    at its first bad sample. A link whose samples' bounding sphere (`p_LB`, `r_LB` in its
+    frame) lies outside the object's bounding sphere `radius` and above the table by
+    `SPHERE_SLACK` has no bad sample and is skipped.
     """
     B, nj = q.shape
-    ns = (indptr.shape[0] - 1) // 3
     bad = np.zeros(B, dtype=np.bool_)
     U = np.empty(3 * nj + 1)
     mono = np.empty(cols.shape[0])
-    g = np.empty(3 * ns)
+    flat = np.empty(indptr.shape[0] - 1)
+    XL = np.empty((3, 4))
     r2 = radius * radius
+    n_norm = math.sqrt(n_table[0] ** 2 + n_table[1] ** 2 + n_table[2] ** 2)
     for b in range(B):
         _monomials(q[b], cols, U, mono)
-        _apply(mono, indptr, rows, vals, g)
+        _apply(mono, indptr, rows, vals, flat)
         R = X[b]
-        for i in range(ns):
-            px, py, pz = g[3 * i], g[3 * i + 1], g[3 * i + 2]
-            x = px * R[0, 0] + py * R[0, 1] + pz * R[0, 2] + R[0, 3]
-            y = px * R[1, 0] + py * R[1, 1] + pz * R[1, 2] + R[1, 3]
-            z = px * R[2, 0] + py * R[2, 1] + pz * R[2, 2] + R[2, 3]
-            if has_table and x * n_table[0] + y * n_table[1] + z * n_table[2] < h_table:
-                bad[b] = True
-                break
-            if _inside(x, y, z, r2, center, half, kind, prm, table, margin):
-                bad[b] = True
+        for link in range(starts.shape[0] - 1):
+            if starts[link] == starts[link + 1]:
+                continue
+            _link_in_O(R, flat, link, XL)
+            bx, by, bz = p_LB[link, 0], p_LB[link, 1], p_LB[link, 2]
+            cx = XL[0, 0] * bx + XL[0, 1] * by + XL[0, 2] * bz + XL[0, 3]
+            cy = XL[1, 0] * bx + XL[1, 1] * by + XL[1, 2] * bz + XL[1, 3]
+            cz = XL[2, 0] * bx + XL[2, 1] * by + XL[2, 2] * bz + XL[2, 3]
+            reach = r_LB[link] + SPHERE_SLACK
+            clear = math.sqrt(cx * cx + cy * cy + cz * cz) >= radius + reach
+            if clear and has_table:
+                above = cx * n_table[0] + cy * n_table[1] + cz * n_table[2] - n_norm * reach
+                clear = above >= h_table
+            if clear:
+                continue
+            for i in range(starts[link], starts[link + 1]):
+                px, py, pz = p_L[i, 0], p_L[i, 1], p_L[i, 2]
+                x = XL[0, 0] * px + XL[0, 1] * py + XL[0, 2] * pz + XL[0, 3]
+                y = XL[1, 0] * px + XL[1, 1] * py + XL[1, 2] * pz + XL[1, 3]
+                z = XL[2, 0] * px + XL[2, 1] * py + XL[2, 2] * pz + XL[2, 3]
+                if has_table and x * n_table[0] + y * n_table[1] + z * n_table[2] < h_table:
+                    bad[b] = True
+                    break
+                if _inside(x, y, z, r2, center, half, kind, prm, table, margin):
+                    bad[b] = True
+                    break
+            if bad[b]:
                 break
     return bad
 
@@ -666,7 +712,9 @@ def warm() -> None:
     f8 = np.zeros
     cols = np.zeros((2, 2), dtype=np.intp)
     ptr_c, rows_c, vals_c = sparse_columns(np.ones((2, 36)))
-    ptr_s, rows_s, vals_s = sparse_columns(np.ones((2, 6)))
+    ptr_s, rows_s, vals_s = sparse_columns(np.ones((2, 24)))  # two links' poses
+    starts, p_L = np.array([0, 1, 2], dtype=np.intp), np.zeros((2, 3))
+    surface = (cols, ptr_s, rows_s, vals_s, starts, p_L, f8((2, 3)), np.ones(2))
     s = np.zeros((2, 8))
     X, q, p_O, n_O = grasp_contacts(
         s, np.ones(3), 1.0, 0.0, 0.1, 1.0, f8(6), f8((2, 6)), -np.ones(6), np.ones(6),
@@ -685,14 +733,13 @@ def warm() -> None:
         for grid in ((empty, empty), vertex_candidates(f8((1, 3)), f8((3, 3)), 2, 0.1)):
             hander_costs(p_O, n_O, kind, prm, table, f8((3, 3)), 2, pairs, np.ones(4), gprm, *grid)
         closest_points(kind, prm, table, f8((2, 3)))
-        pts = surface_points(X, q, cols, ptr_s, rows_s, vals_s)
+        pts = surface_points(X, q, *surface)
         receiver_costs(f8(2), f8((6, 3)), p_O, f8(3), X, 1.0, 1.0, 1.0)
         bad = np.zeros(2, dtype=np.bool_)
         mark_inside(pts, bad, kind, prm, table, 1.0, f8(3), np.ones(3), 0.0)
         collisions(
-            X, q, cols, ptr_s, rows_s, vals_s, True, np.ones(3), 0.0,
-            kind, prm, table, 1.0, f8(3), np.ones(3), 0.0,
-        )  # fmt: skip
+            X, q, *surface, True, np.ones(3), 0.0, kind, prm, table, 1.0, f8(3), np.ones(3), 0.0
+        )
     tri = np.array([[0.0, 0.0, 0.0]]), np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]])
     mesh_distances(
         f8((2, 3)), *tri, np.ones((1, 7, 3)), f8((1, 3)), np.ones(1), f8((1, 3)), np.ones(1)

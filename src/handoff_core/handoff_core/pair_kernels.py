@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from handoff_core.kernels import _apply, _inside, samples_in
+from handoff_core.kernels import _inside, samples_in
 
 
 @njit(cache=True)
@@ -59,30 +59,30 @@ def _shape_poses(X, flat, shape_link, X_LS, out):
 
 @njit(cache=True)
 def receiver_collisions(
-    X, q, cols, indptr, rows, vals, kind, prm, table, radius, center, half, margin,
-    planes, avoid_hander, clearance, h_center, h_radius, h_X_OS, h_half, h_is_cyl,
-    h_samples, pose_indptr, pose_rows, pose_vals, shape_link, X_LS, r_half, r_is_cyl,
+    X, q, cols, indptr, rows, vals, starts, p_L, p_LB, r_LB, kind, prm, table, radius,
+    center, half, margin, planes, avoid_hander, clearance, h_center, h_radius, h_X_OS,
+    h_half, h_is_cyl, h_samples, shape_link, X_LS, r_half, r_is_cyl,
 ):  # fmt: skip
     """`(B,)` bool: grasp b (X_OG `(B, 4, 4)`, q `(B, nj)`) fails a test of the module
     docstring. Object: `kind`, `prm`, `table`, `radius`, `center`, `half`, `margin` (as
     `kernels.collisions`); `planes (P, 4)` (P = 0: not checked); the hander: `h_center`,
     `h_radius` (its bounding sphere), `h_X_OS`, `h_half`, `h_is_cyl` (primitives in O),
-    `h_samples (M, 3)`; the receiver: its surface (`cols`, `indptr`, `rows`, `vals`) and
-    link-pose (`pose_*`) tables, `shape_link`, `X_LS`, `r_half`, `r_is_cyl`."""
+    `h_samples (M, 3)`; the receiver: its surface tables (`cols` to `r_LB`, as
+    `kernels.collisions`; the link spheres unused here: every sample is tested against
+    the place planes), `shape_link`, `X_LS`, `r_half`, `r_is_cyl`."""
     B, nj = q.shape
-    ns = (indptr.shape[0] - 1) // 3
+    ns = p_L.shape[0]
     bad = np.zeros(B, dtype=np.bool_)
-    work = np.empty(3 * nj + 1), np.empty(cols.shape[0]), np.empty(3 * ns)
-    mono = work[1]
+    U, mono, XL = np.empty(3 * nj + 1), np.empty(cols.shape[0]), np.empty((3, 4))
     p = np.empty((ns, 3))
-    flat = np.empty(pose_indptr.shape[0] - 1)
+    flat = np.empty(indptr.shape[0] - 1)
     X_OS = np.empty((shape_link.shape[0], 4, 4))
     above = np.empty(planes.shape[0], dtype=np.bool_)
     r2 = radius * radius
     h_r2 = (h_radius + clearance) ** 2
     for b in range(B):
         R = X[b]
-        samples_in(q[b], R, cols, indptr, rows, vals, work[0], mono, work[2], p)
+        samples_in(q[b], R, cols, indptr, rows, vals, starts, p_L, U, mono, flat, XL, p)
         for i in range(ns):
             if _inside(p[i, 0], p[i, 1], p[i, 2], r2, center, half, kind, prm, table, margin):
                 bad[b] = True
@@ -110,8 +110,7 @@ def receiver_collisions(
                 break
         if bad[b]:
             continue
-        _apply(mono, pose_indptr, pose_rows, pose_vals, flat)
-        _shape_poses(R, flat, shape_link, X_LS, X_OS)
+        _shape_poses(R, flat, shape_link, X_LS, X_OS)  # flat: the link poses of samples_in
         for m in range(h_samples.shape[0]):
             x, y, z = h_samples[m, 0], h_samples[m, 1], h_samples[m, 2]
             if _near(x, y, z, X_OS, r_half, r_is_cyl, clearance):
