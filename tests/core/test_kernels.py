@@ -21,8 +21,9 @@ from handoff_core.objects import KNOWN_OBJECT_IDS, load_object, object_from_mesh
 from handoff_core.obstacles import HanderObstacle
 from handoff_core.params import HanderParams
 from handoff_core.paths import config_path
+from handoff_core.place_clearance import place_planes
 from handoff_core.scene import DEFAULT_SCENE, load_scene
-from handoff_core.transforms import invert_pose
+from handoff_core.transforms import invert_pose, make_pose
 
 
 @pytest.fixture(scope="module")
@@ -63,11 +64,12 @@ def test_compiled_costs_and_collisions_equal_the_reference(scene_planner, name):
 
 
 @pytest.mark.parametrize("gripper_file", ["grippers/kg3.yaml", "grippers/panda_hand.yaml"])
-def test_compiled_collisions_skip_only_links_clear_of_object_and_table(scene_planner, gripper_file):
-    """The compiled test places each link's samples by the link's pose and skips a link
-    whose samples' sphere clears the object and the table: on grasps swept out from the
-    object (so any one link may be the only one that touches), and on a table raised
-    to cut through the hands, its verdicts are the reference's."""
+def test_compiled_collisions_skip_only_links_that_cannot_fail(scene_planner, gripper_file):
+    """The compiled tests place each link's samples by the link's pose and skip a link
+    whose samples' sphere cannot fail the test (clear of the object, the table, the
+    hander's hand; above a place plane): on grasps swept out from the object (so any
+    one link may be the only one that touches), on a table raised to cut through the
+    hands, and for the receiver around a hander's hand, the verdicts are the reference's."""
     scene, _ = scene_planner
     gripper = load_gripper(config_path(gripper_file))
     rng = np.random.default_rng(11)
@@ -86,6 +88,30 @@ def test_compiled_collisions_skip_only_links_clear_of_object_and_table(scene_pla
             verdict = models["numpy"].collides(X_OG, q)
             assert 0.1 < verdict.mean() < 0.9  # both verdicts, often
             np.testing.assert_array_equal(models["compiled"].collides(X_OG, q), verdict)
+        # the receiver's test: inside the object, the place planes, the hander's hand
+        top = float(obj.half_extents[2]) + 0.02
+        X_OGh = make_pose(np.diag([1.0, -1.0, -1.0]), np.array([0.0, 0.0, top]))
+        hander = HanderObstacle(gripper, X_OGh, gripper.q_open)
+        receivers = {
+            b: ReceiverCostModel(
+                obj,
+                gripper,
+                space,
+                hander,
+                weights=HeuristicWeights(),
+                vertex_k=8,
+                target_angle=np.pi,
+                clearance=0.005,
+                place_planes=place_planes(obj, np.eye(3)),
+                backend=b,
+            )
+            for b in ("numpy", "compiled")
+        }
+        X_OG, _, q = receivers["numpy"].grasps(space.random(1500, rng))
+        X_OG[:, :3, 3] *= rng.uniform(0.8, 1.8, (len(X_OG), 1))
+        verdict = receivers["numpy"].collides(X_OG, q)
+        assert 0.1 < verdict.mean() < 0.9
+        np.testing.assert_array_equal(receivers["compiled"].collides(X_OG, q), verdict)
 
 
 def test_compiled_costs_without_the_optional_terms(scene_planner):

@@ -16,10 +16,12 @@ primitive's frame S. Frames: O object, G palm, L link, S primitive. Lengths in m
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
-from handoff_core.kernels import _inside, samples_in
+from handoff_core.kernels import SPHERE_SLACK, _apply, _inside, _link_in_O, _monomials
 
 
 @njit(cache=True)
@@ -58,6 +60,29 @@ def _shape_poses(X, flat, shape_link, X_LS, out):
 
 
 @njit(cache=True)
+def _place_links(R, flat, p_LB, XLs, c_O):
+    """Every link's X_OL (top rows) into `XLs (nl, 3, 4)` and its samples' sphere centre
+    into `c_O (nl, 3)`, for X_OG = R and the link poses `flat` of `samples_in`."""
+    for link in range(XLs.shape[0]):
+        _link_in_O(R, flat, link, XLs[link])
+        XL = XLs[link]
+        for r in range(3):
+            c_O[link, r] = (
+                XL[r, 0] * p_LB[link, 0] + XL[r, 1] * p_LB[link, 1] + XL[r, 2] * p_LB[link, 2]
+            ) + XL[r, 3]
+
+
+@njit(cache=True)
+def _sample(XL, p_L, i):
+    """Sample i of `p_L` placed by XL `(3, 4)`: (x, y, z) in O."""
+    px, py, pz = p_L[i, 0], p_L[i, 1], p_L[i, 2]
+    x = XL[0, 0] * px + XL[0, 1] * py + XL[0, 2] * pz + XL[0, 3]
+    y = XL[1, 0] * px + XL[1, 1] * py + XL[1, 2] * pz + XL[1, 3]
+    z = XL[2, 0] * px + XL[2, 1] * py + XL[2, 2] * pz + XL[2, 3]
+    return x, y, z
+
+
+@njit(cache=True)
 def receiver_collisions(
     X, q, cols, indptr, rows, vals, starts, p_L, p_LB, r_LB, kind, prm, table, radius,
     center, half, margin, planes, avoid_hander, clearance, h_center, h_radius, h_X_OS,
@@ -68,49 +93,88 @@ def receiver_collisions(
     `kernels.collisions`); `planes (P, 4)` (P = 0: not checked); the hander: `h_center`,
     `h_radius` (its bounding sphere), `h_X_OS`, `h_half`, `h_is_cyl` (primitives in O),
     `h_samples (M, 3)`; the receiver: its surface tables (`cols` to `r_LB`, as
-    `kernels.collisions`; the link spheres unused here: every sample is tested against
-    the place planes), `shape_link`, `X_LS`, `r_half`, `r_is_cyl`."""
+    `kernels.collisions`), `shape_link`, `X_LS`, `r_half`, `r_is_cyl`.
+
+    Each sample test visits a link's samples only when its samples' bounding sphere
+    (`p_LB`, `r_LB`) could fail it: the sphere within the object's bounding sphere,
+    not wholly on or above a place plane, within reach of the hander's bounding sphere
+    (each by `kernels.SPHERE_SLACK`).
+    """
     B, nj = q.shape
-    ns = p_L.shape[0]
+    nl = starts.shape[0] - 1
     bad = np.zeros(B, dtype=np.bool_)
-    U, mono, XL = np.empty(3 * nj + 1), np.empty(cols.shape[0]), np.empty((3, 4))
-    p = np.empty((ns, 3))
+    U, mono = np.empty(3 * nj + 1), np.empty(cols.shape[0])
     flat = np.empty(indptr.shape[0] - 1)
+    XLs, c_O = np.empty((nl, 3, 4)), np.empty((nl, 3))
     X_OS = np.empty((shape_link.shape[0], 4, 4))
-    above = np.empty(planes.shape[0], dtype=np.bool_)
     r2 = radius * radius
     h_r2 = (h_radius + clearance) ** 2
     for b in range(B):
         R = X[b]
-        samples_in(q[b], R, cols, indptr, rows, vals, starts, p_L, U, mono, flat, XL, p)
-        for i in range(ns):
-            if _inside(p[i, 0], p[i, 1], p[i, 2], r2, center, half, kind, prm, table, margin):
-                bad[b] = True
+        _monomials(q[b], cols, U, mono)
+        _apply(mono, indptr, rows, vals, flat)
+        _place_links(R, flat, p_LB, XLs, c_O)
+        for link in range(nl):  # 1. inside the object
+            reach = r_LB[link] + SPHERE_SLACK
+            cx, cy, cz = c_O[link, 0], c_O[link, 1], c_O[link, 2]
+            if math.sqrt(cx * cx + cy * cy + cz * cz) >= radius + reach:
+                continue
+            for i in range(starts[link], starts[link + 1]):
+                x, y, z = _sample(XLs[link], p_L, i)
+                if _inside(x, y, z, r2, center, half, kind, prm, table, margin):
+                    bad[b] = True
+                    break
+            if bad[b]:
                 break
         if bad[b]:
             continue
-        if planes.shape[0]:
-            above[:] = True
-            for i in range(ns):
-                for k in range(planes.shape[0]):
-                    n = planes[k]
-                    if p[i, 0] * n[0] + p[i, 1] * n[1] + p[i, 2] * n[2] - n[3] < 0.0:
-                        above[k] = False
-            if not above.any():
+        if planes.shape[0]:  # 2. some place plane with every sample on or above it
+            placeable = False
+            for k in range(planes.shape[0]):
+                n = planes[k]
+                n_norm = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+                above = True
+                for link in range(nl):
+                    if starts[link] == starts[link + 1]:
+                        continue
+                    c = c_O[link]
+                    reach = n_norm * (r_LB[link] + SPHERE_SLACK)
+                    if c[0] * n[0] + c[1] * n[1] + c[2] * n[2] - n[3] - reach >= 0.0:
+                        continue
+                    for i in range(starts[link], starts[link + 1]):
+                        x, y, z = _sample(XLs[link], p_L, i)
+                        if x * n[0] + y * n[1] + z * n[2] - n[3] < 0.0:
+                            above = False
+                            break
+                    if not above:
+                        break
+                if above:
+                    placeable = True
+                    break
+            if not placeable:
                 bad[b] = True
                 continue
         if not avoid_hander:
             continue
-        for i in range(ns):
-            dx, dy, dz = p[i, 0] - h_center[0], p[i, 1] - h_center[1], p[i, 2] - h_center[2]
-            if dx * dx + dy * dy + dz * dz < h_r2 and _near(
-                p[i, 0], p[i, 1], p[i, 2], h_X_OS, h_half, h_is_cyl, clearance
-            ):
-                bad[b] = True
+        for link in range(nl):  # 3. a receiver sample near the hander's primitives
+            c = c_O[link]
+            dx, dy, dz = c[0] - h_center[0], c[1] - h_center[1], c[2] - h_center[2]
+            far = h_radius + clearance + r_LB[link] + SPHERE_SLACK
+            if dx * dx + dy * dy + dz * dz >= far * far:
+                continue
+            for i in range(starts[link], starts[link + 1]):
+                x, y, z = _sample(XLs[link], p_L, i)
+                dx, dy, dz = x - h_center[0], y - h_center[1], z - h_center[2]
+                if dx * dx + dy * dy + dz * dz < h_r2 and _near(
+                    x, y, z, h_X_OS, h_half, h_is_cyl, clearance
+                ):
+                    bad[b] = True
+                    break
+            if bad[b]:
                 break
         if bad[b]:
             continue
-        _shape_poses(R, flat, shape_link, X_LS, X_OS)  # flat: the link poses of samples_in
+        _shape_poses(R, flat, shape_link, X_LS, X_OS)  # 4. a hander sample near the receiver
         for m in range(h_samples.shape[0]):
             x, y, z = h_samples[m, 0], h_samples[m, 1], h_samples[m, 2]
             if _near(x, y, z, X_OS, r_half, r_is_cyl, clearance):
