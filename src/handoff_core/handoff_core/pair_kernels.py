@@ -25,10 +25,14 @@ from handoff_core.kernels import SPHERE_SLACK, _apply, _inside, _link_in_O, _mon
 
 
 @njit(cache=True)
-def _near(x, y, z, X_OS, half, is_cyl, c):
-    """Whether p_O = (x, y, z) is within `c` [m] of a primitive at `X_OS (S, 4, 4)`."""
+def _near(x, y, z, X_OS, half, is_cyl, c, reach2):
+    """Whether p_O = (x, y, z) is within `c` [m] of a primitive at `X_OS (S, 4, 4)`;
+    `reach2 (S,)`: the squared half-diagonals of the grown boxes (`_reaches`), outside
+    which a point cannot be in one."""
     for s in range(X_OS.shape[0]):
         dx, dy, dz = x - X_OS[s, 0, 3], y - X_OS[s, 1, 3], z - X_OS[s, 2, 3]
+        if dx * dx + dy * dy + dz * dz >= reach2[s]:
+            continue
         px = X_OS[s, 0, 0] * dx + X_OS[s, 1, 0] * dy + X_OS[s, 2, 0] * dz
         py = X_OS[s, 0, 1] * dx + X_OS[s, 1, 1] * dy + X_OS[s, 2, 1] * dz
         pz = X_OS[s, 0, 2] * dx + X_OS[s, 1, 2] * dy + X_OS[s, 2, 2] * dz
@@ -37,6 +41,18 @@ def _near(x, y, z, X_OS, half, is_cyl, c):
         if in_box and (not is_cyl[s] or px * px + py * py < hx * hx):
             return True
     return False
+
+
+@njit(cache=True)
+def _reaches(half, c):
+    """`(S,)` squared half-diagonals of the primitives' boxes grown by `c` [m], plus
+    `kernels.SPHERE_SLACK` (a cylinder's box: (r, r, L / 2))."""
+    out = np.empty(half.shape[0])
+    for s in range(half.shape[0]):
+        hx, hy, hz = half[s, 0] + c, half[s, 1] + c, half[s, 2] + c
+        r = math.sqrt(hx * hx + hy * hy + hz * hz) + SPHERE_SLACK
+        out[s] = r * r
+    return out
 
 
 @njit(cache=True)
@@ -109,6 +125,7 @@ def receiver_collisions(
     X_OS = np.empty((shape_link.shape[0], 4, 4))
     r2 = radius * radius
     h_r2 = (h_radius + clearance) ** 2
+    h_reach2, r_reach2 = _reaches(h_half, clearance), _reaches(r_half, clearance)
     for b in range(B):
         R = X[b]
         _monomials(q[b], cols, U, mono)
@@ -166,7 +183,7 @@ def receiver_collisions(
                 x, y, z = _sample(XLs[link], p_L, i)
                 dx, dy, dz = x - h_center[0], y - h_center[1], z - h_center[2]
                 if dx * dx + dy * dy + dz * dz < h_r2 and _near(
-                    x, y, z, h_X_OS, h_half, h_is_cyl, clearance
+                    x, y, z, h_X_OS, h_half, h_is_cyl, clearance, h_reach2
                 ):
                     bad[b] = True
                     break
@@ -177,7 +194,7 @@ def receiver_collisions(
         _shape_poses(R, flat, shape_link, X_LS, X_OS)  # 4. a hander sample near the receiver
         for m in range(h_samples.shape[0]):
             x, y, z = h_samples[m, 0], h_samples[m, 1], h_samples[m, 2]
-            if _near(x, y, z, X_OS, r_half, r_is_cyl, clearance):
+            if _near(x, y, z, X_OS, r_half, r_is_cyl, clearance, r_reach2):
                 bad[b] = True
                 break
     return bad
