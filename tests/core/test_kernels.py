@@ -206,3 +206,24 @@ def test_mesh_voxel_field_agrees_with_the_exact_query_within_a_voxel():
     node = lo + cell * np.array([3, 5, 7])
     d_node = obj.fast_closest_points(node[None]).distances[0]
     assert d_node == pytest.approx(obj.closest_points(node[None]).distances[0], abs=1e-12)
+
+
+def test_a_cache_from_other_sources_is_dropped_before_the_warm_up(tmp_path):
+    from handoff_core import kernels
+
+    names = {p.name for p in kernels.compiled_sources()}
+    assert {"kernels.py", "pair_kernels.py", "annealing_block.py", "ik_kernel.py"} <= names
+    assert "cli.py" not in names
+    cached = [tmp_path / "kernels.collisions-553.py311.nbi", tmp_path / "kernels.x.nbc"]
+    for f in cached:
+        f.write_bytes(b"cached")
+    (tmp_path / "other.pyc").write_bytes(b"kept")
+    stamp = tmp_path / kernels.CACHE_STAMP
+    stamp.write_text("abc\n")
+    assert kernels.drop_stale_cache(tmp_path, "abc") == 0  # compiled from these sources
+    assert all(f.is_file() for f in cached)
+    assert kernels.drop_stale_cache(tmp_path, "def") == 2  # a source changed
+    assert not any(f.exists() for f in cached) and not stamp.exists()
+    assert (tmp_path / "other.pyc").is_file()
+    cached[0].write_bytes(b"cached")
+    assert kernels.drop_stale_cache(tmp_path, "abc") == 1  # no stamp: not known to be fresh

@@ -20,7 +20,11 @@ kernels do the same arithmetic in one pass per batch, row by row:
 
 `python -m handoff_core.kernels --warm` compiles every kernel into numba's cache
 (`__pycache__` beside this file), which `make setup` runs so that the first plan after
-set-up does not pay for compilation. The numpy implementation stays the reference
+set-up does not pay for compilation. numba keys a cached function by its own file alone,
+so a kernel that calls one of another module (`annealing_block.batch_steps` inlines the
+collision tests) would keep the old callee after that module changed; the warm-up
+therefore first drops the whole cache when any compiled module's source changed since
+the last warm-up (`drop_stale_cache`). The numpy implementation stays the reference
 (`HanderParams.backend = "numpy"`); tests/core/test_kernels.py checks that both agree.
 
 Lengths in metres, angles in radians, costs dimensionless; frames O object, G palm.
@@ -28,8 +32,10 @@ Lengths in metres, angles in radians, costs dimensionless; frames O object, G pa
 
 from __future__ import annotations
 
+import hashlib
 import math
 import sys
+from pathlib import Path
 
 import numpy as np
 from numba import njit
@@ -707,8 +713,52 @@ def mesh_distances(nodes, a, ab, ac, pseudo, centroid, rho, block_centre, block_
     return out
 
 
+CACHE_STAMP = "handoff_kernels.sources.sha256"
+"""The file in `__pycache__` holding the digest of the compiled modules' sources."""
+
+
+def compiled_sources() -> list[Path]:
+    """This package's modules that define numba kernels, in name order."""
+    here = Path(__file__).resolve().parent
+    return [p for p in sorted(here.glob("*.py")) if "@njit" in p.read_text(encoding="utf-8")]
+
+
+def sources_digest() -> str:
+    """sha256 of the compiled modules' names and sources."""
+    h = hashlib.sha256()
+    for p in compiled_sources():
+        h.update(p.name.encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def drop_stale_cache(cache: Path | None = None, digest: str | None = None) -> int:
+    """Remove numba's cached kernels (`*.nbi`, `*.nbc` in `cache`, default this package's
+    `__pycache__`) unless they were compiled from the sources of `digest` (default
+    `sources_digest()`), as `CACHE_STAMP` there says; returns how many files were
+    removed. `warm` writes the stamp once every kernel is compiled."""
+    cache = Path(__file__).resolve().parent / "__pycache__" if cache is None else cache
+    stamp = cache / CACHE_STAMP
+    digest = sources_digest() if digest is None else digest
+    if stamp.is_file() and stamp.read_text(encoding="utf-8").strip() == digest:
+        return 0
+    stale = [*cache.glob("*.nbi"), *cache.glob("*.nbc")]
+    for f in stale:
+        f.unlink(missing_ok=True)
+    stamp.unlink(missing_ok=True)
+    return len(stale)
+
+
 def warm() -> None:
-    """Compile every kernel (on small inputs of every object kind) into numba's cache."""
+    """Compile every kernel (on small inputs of every object kind) into numba's cache,
+    after dropping a cache compiled from other sources (`drop_stale_cache`)."""
+    drop_stale_cache()
+    _compile_all()
+    cache = Path(__file__).resolve().parent / "__pycache__"
+    if cache.is_dir():
+        (cache / CACHE_STAMP).write_text(sources_digest() + "\n", encoding="utf-8")
+
+
+def _compile_all() -> None:
     f8 = np.zeros
     cols = np.zeros((2, 2), dtype=np.intp)
     ptr_c, rows_c, vals_c = sparse_columns(np.ones((2, 36)))
