@@ -174,15 +174,24 @@ def test_unknown_backend_is_refused():
         HanderParams(backend="cuda").validate()
 
 
-def test_primitives_fast_query_is_exact():
+def test_primitives_compiled_query_is_the_reference_bit_for_bit():
+    """The primitives' compiled query (which closing and the GWS take through
+    `closest_points`) gives the numpy reference's bits, inside, outside, on faces,
+    edges and corners."""
     rng = np.random.default_rng(0)
     for name in KNOWN_OBJECT_IDS:
         obj = load_object(name)
-        q = rng.uniform(-0.15, 0.15, (3000, 3))
-        exact, fast = obj.closest_points(q), obj.fast_closest_points(q)
-        np.testing.assert_allclose(fast.distances, exact.distances, atol=1e-15)
-        np.testing.assert_allclose(fast.normals, exact.normals, atol=1e-15)
-        np.testing.assert_allclose(fast.points, exact.points, atol=1e-15)
+        h = np.asarray(obj.half_extents)
+        q = np.concatenate([
+            rng.uniform(-0.15, 0.15, (3000, 3)),
+            rng.choice([-1.0, 0.0, 1.0], (600, 3)) * h,  # centre, faces, edges, corners
+            rng.uniform(-1.0, 1.0, (600, 3)) * h * (1.0 + 1e-9 * rng.choice([-1, 1], (600, 3))),
+        ])  # fmt: skip
+        ref = obj.reference_closest_points(q)
+        for got in (obj.closest_points(q), obj.fast_closest_points(q)):
+            np.testing.assert_array_equal(got.distances, ref.distances)
+            np.testing.assert_array_equal(got.normals, ref.normals)
+            np.testing.assert_array_equal(got.points, ref.points)
 
 
 def test_mesh_voxel_field_agrees_with_the_exact_query_within_a_voxel():

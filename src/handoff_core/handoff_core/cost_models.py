@@ -182,7 +182,7 @@ class HanderCostModel:
             half = self._half + max(-self.margin, 0.0)
             rows = rows[(d[:, 0] < half[0]) & (d[:, 1] < half[1]) & (d[:, 2] < half[2])]
         if rows.size:
-            inside = self.obj.closest_points(flat[rows]).distances < -self.margin
+            inside = self.obj.reference_closest_points(flat[rows]).distances < -self.margin
             bad[ok[rows[inside] // ns]] = True
 
     def collides(self, X_OG: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -213,7 +213,7 @@ class HanderCostModel:
             p_OC, n_OC = np.ascontiguousarray(p_OC), np.ascontiguousarray(n_OC)
             c_h, _ = kernels.hander_costs(p_OC, n_OC, *self._cost_args())
             return c_h, p_OC
-        closest: ClosestPoints = self.obj.closest_points(p_OC)
+        closest: ClosestPoints = self.obj.reference_closest_points(p_OC)
         d_sorted = (
             self.obj.nearest_vertex_distances(p_OC, self.vertex_k) if self.weights.k_c > 0 else None
         )

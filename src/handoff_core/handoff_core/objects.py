@@ -204,14 +204,28 @@ class GraspObject:
     def closest_points(self, p_OQ: np.ndarray) -> ClosestPoints:
         """Closest surface points, outward normals and signed distances of `p_OQ (..., 3)` [m].
 
-        Gives d_i of eq 3.2 and n̂_s of eqs 3.3 and 3.5.
+        Gives d_i of eq 3.2 and n̂_s of eqs 3.3 and 3.5. A primitive is answered by its
+        compiled query (`kernels.closest_points`, the same arithmetic as the numpy one
+        in `reference_closest_points`, bit for bit: tests/core/test_kernels.py), a mesh
+        by its exact face scan.
         """
+        return self._closest(p_OQ, compiled=isinstance(self._shape, _PRIMITIVE_SHAPES))
+
+    def reference_closest_points(self, p_OQ: np.ndarray) -> ClosestPoints:
+        """`closest_points` by the numpy implementation of every shape (the reference)."""
+        return self._closest(p_OQ, compiled=False)
+
+    def _closest(self, p_OQ: np.ndarray, compiled: bool) -> ClosestPoints:
         q = _as_points(p_OQ, "p_OQ")
         batch = q.shape[:-1]
         flat = q.reshape(-1, 3)
         if flat.shape[0] == 0:
             return ClosestPoints(np.zeros((*batch, 3)), np.zeros((*batch, 3)), np.zeros(batch))
-        p, n, d = self._shape.query(flat)
+        if compiled:
+            ks = self.kernel_shape
+            p, n, d = kernels.closest_points(ks.kind, ks.prm, ks.table, np.ascontiguousarray(flat))
+        else:
+            p, n, d = self._shape.query(flat)
         return ClosestPoints(p.reshape(*batch, 3), n.reshape(*batch, 3), d.reshape(batch))
 
     def nearest_vertex_distances(self, p_OQ: np.ndarray, k: int) -> np.ndarray:
@@ -535,6 +549,10 @@ class _Sphere(_Shape):
         r = _norm(q)
         n = np.where((r > 0)[:, None], q / np.where(r > 0, r, 1.0)[:, None], [0.0, 0.0, 1.0])
         return self.radius * n, n, r - self.radius
+
+
+_PRIMITIVE_SHAPES = (_Box, _Prism, _Sphere)
+"""The shapes answered analytically (`GraspObject.closest_points`: compiled)."""
 
 
 class VertexGrid:
