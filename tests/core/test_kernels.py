@@ -236,3 +236,66 @@ def test_a_cache_from_other_sources_is_dropped_before_the_warm_up(tmp_path):
     assert (tmp_path / "other.pyc").is_file()
     cached[0].write_bytes(b"cached")
     assert kernels.drop_stale_cache(tmp_path, "abc") == 1  # no stamp: not known to be fresh
+
+
+def test_a_mesh_is_queried_exactly_where_the_closing_needs_it():
+    """`closest_points_near`: exact wherever the distance is at most `within`; elsewhere
+    a lower bound of it above `within`, on points inside, near, around and far outside
+    the mesh (and its voxel grid)."""
+    mesh = trimesh.creation.icosphere(subdivisions=3, radius=0.05)
+    mesh.vertices *= [1.0, 0.8, 0.6]
+    obj = object_from_mesh(mesh.vertices, mesh.faces, "ellipsoid")
+    rng = np.random.default_rng(5)
+    surface = mesh.sample(2000, seed=5)
+    q = np.concatenate([
+        rng.uniform(-0.2, 0.2, (3000, 3)),
+        surface + rng.normal(0.0, 0.002, surface.shape),  # within a few voxels of it
+    ])  # fmt: skip
+    exact = obj.closest_points(q)
+    for within in (0.0, 0.001, 0.01):
+        got = obj.closest_points_near(q, within)
+        near = exact.distances <= within
+        assert near.sum() > 100 and (~near).sum() > 100
+        np.testing.assert_array_equal(got.distances[near], exact.distances[near])
+        np.testing.assert_array_equal(got.points[near], exact.points[near])
+        np.testing.assert_array_equal(got.normals[near], exact.normals[near])
+        assert np.all(got.distances[~near] > within)
+        assert np.all(got.distances[~near] <= exact.distances[~near])
+
+
+def test_closing_on_a_mesh_is_that_of_the_exact_query(scene_planner):
+    """The closing asks only for signs and contacts within its tolerance: through the
+    voxel field's bound it closes, touches and penetrates as with the exact query alone."""
+    from handoff_core.closing import ClosingParams, FingerCloser
+
+    _, planner = scene_planner
+    mesh = trimesh.creation.icosphere(subdivisions=3, radius=0.05)
+    mesh.vertices *= [1.0, 0.8, 0.6]
+    obj = object_from_mesh(mesh.vertices, mesh.faces, "ellipsoid")
+
+    class ExactOnly:
+        """The same object answering every query exactly."""
+
+        def __getattr__(self, name):
+            return getattr(obj, name)
+
+        def closest_points_near(self, p, within):
+            return obj.closest_points(p)
+
+    gripper = planner.gripper
+    space = GraspStateSpace.for_grasp(obj, gripper)
+    states = space.random(600, np.random.default_rng(2))
+    free = HanderCostModel(obj, gripper, space, HeuristicWeights(), 8, None).feasible(states)
+    X_OG, a = space.to_grasps(states[free][:40])  # pre-grasps clear of the mesh
+    closer = FingerCloser(gripper, ClosingParams())
+    q0 = gripper.joint_positions(a)
+    fast = closer.close(obj, X_OG, q0)
+    ref = closer.close(ExactOnly(), X_OG, q0)
+    np.testing.assert_array_equal(fast.q, ref.q)
+    np.testing.assert_array_equal(fast.penetration, ref.penetration)
+    assert sum(len(c) for c in ref.contacts) > 20
+    for c_fast, c_ref in zip(fast.contacts, ref.contacts, strict=True):
+        assert [c.link for c in c_fast] == [c.link for c in c_ref]
+        for u, v in zip(c_fast, c_ref, strict=True):
+            np.testing.assert_array_equal(u.p_OC, v.p_OC)
+            np.testing.assert_array_equal(u.n_OC, v.n_OC)

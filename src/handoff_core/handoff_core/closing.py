@@ -132,7 +132,7 @@ class FingerCloser:
                 clearance.append(
                     np.inf if table is None else float(np.min(p_O @ table[0] - table[1]))
                 )
-        d = obj.closest_points(np.concatenate(points)).distances
+        d = obj.closest_points_near(np.concatenate(points), 0.0).distances  # signs only
         starts = np.cumsum([0, *(len(p) for p in points[:-1])])
         inside = np.minimum.reduceat(d, starts) < 0.0
         return (inside | (np.asarray(clearance) < 0.0)).reshape(len(postures), len(links))
@@ -261,7 +261,7 @@ class FingerCloser:
             for link, p_L in enumerate(self._samples)
             if p_L.shape[0]
         ]
-        d = self._touched(obj).closest_points(np.concatenate(points)).distances
+        d = self._touched(obj).closest_points_near(np.concatenate(points), 0.0).distances
         return np.maximum(0.0, -d.reshape(len(poses), -1).min(axis=1))
 
     def contacts(
@@ -283,7 +283,7 @@ class FingerCloser:
             if p_L.shape[0] == 0:
                 continue
             p_O = transform_points(X_OG @ X_GL[link], p_L)
-            closest = obj.closest_points(p_O)
+            closest = obj.closest_points_near(p_O, self.params.tolerance)
             i = int(np.argmin(closest.distances))
             d = float(closest.distances[i])
             deepest = max(deepest, -d)

@@ -58,6 +58,8 @@ SDF_CELL_RANGE = (5e-4, 5e-3)
 """Smallest and largest voxel edge of `MeshSdf` [m]."""
 SDF_PAD_CELLS = 4
 """Voxels of `MeshSdf` beyond the bounding box on every side."""
+FIELD_SLACK = 1e-9
+"""[m] added to the voxel field's error bound (`GraspObject.closest_points_near`)."""
 UNIT_WARN_EXTENTS = (0.005, 2.0)
 """A mesh whose largest extent [m] lies outside this range is probably in another unit."""
 DEFAULT_MAX_FACES = 200_000
@@ -210,6 +212,40 @@ class GraspObject:
         by its exact face scan.
         """
         return self._closest(p_OQ, compiled=isinstance(self._shape, _PRIMITIVE_SHAPES))
+
+    def closest_points_near(self, p_OQ: np.ndarray, within: float) -> ClosestPoints:
+        """`closest_points`, exact wherever the signed distance is at most `within` [m].
+
+        Elsewhere the distance is a lower bound of the exact one above `within`, and the
+        point and normal approximate: what a caller needs that only asks whether points
+        touch or enter the object (the closing). A primitive is answered exactly
+        everywhere; a mesh asks its voxel field first (`fast_closest_points`), and the
+        exact face scan only for the points the field cannot place beyond `within`:
+        the signed distance is 1-Lipschitz, so the trilinear field is within a voxel
+        diagonal of it inside the grid, and a point outside the mesh's bounding box is at
+        least its distance to that box away.
+        """
+        if isinstance(self._shape, _PRIMITIVE_SHAPES):
+            return self.closest_points(p_OQ)
+        q = _as_points(p_OQ, "p_OQ")
+        batch = q.shape[:-1]
+        flat = np.ascontiguousarray(q.reshape(-1, 3))
+        if flat.shape[0] == 0:
+            return ClosestPoints(np.zeros((*batch, 3)), np.zeros((*batch, 3)), np.zeros(batch))
+        ks = self.kernel_shape
+        p, n, d = kernels.closest_points(ks.kind, ks.prm, ks.table, flat)
+        cell, origin = ks.prm[3], ks.prm[:3]
+        top = origin + cell * (ks.prm[4:7] - 1)
+        in_grid = np.all((flat >= origin) & (flat <= top), axis=1)
+        lower = np.where(in_grid, d - math.sqrt(3.0) * cell - FIELD_SLACK, -np.inf)
+        lo, hi = self.mesh.bounds
+        box = np.linalg.norm(np.maximum(np.maximum(lo - flat, flat - hi), 0.0), axis=1)
+        lower = np.where(box > 0.0, np.maximum(lower, box), lower)
+        near = np.flatnonzero(lower <= within)
+        d = np.maximum(lower, within + FIELD_SLACK)  # far: a lower bound above `within`
+        if near.size:
+            p[near], n[near], d[near] = self._shape.query(flat[near])
+        return ClosestPoints(p.reshape(*batch, 3), n.reshape(*batch, 3), d.reshape(batch))
 
     def reference_closest_points(self, p_OQ: np.ndarray) -> ClosestPoints:
         """`closest_points` by the numpy implementation of every shape (the reference)."""

@@ -104,7 +104,15 @@ class ObjectWithObstacle:
 
     def closest_points(self, p_OQ: np.ndarray) -> ClosestPoints:
         """The object's closest points and normals; distances to the union (see class doc)."""
-        cp = self.obj.closest_points(p_OQ)
+        return self._with_hander(p_OQ, self.obj.closest_points(p_OQ))
+
+    def closest_points_near(self, p_OQ: np.ndarray, within: float) -> ClosestPoints:
+        """`closest_points` with the object's part exact where it is at most `within` [m]
+        (`GraspObject.closest_points_near`; elsewhere a lower bound above `within`)."""
+        return self._with_hander(p_OQ, self.obj.closest_points_near(p_OQ, within))
+
+    def _with_hander(self, p_OQ: np.ndarray, cp: ClosestPoints) -> ClosestPoints:
+        """The object's answer `cp` with its distances lowered to the hander's, near it."""
         flat = np.asarray(p_OQ, dtype=float).reshape(-1, 3)
         d = cp.distances.reshape(-1).copy()
         close = self.hander.near_points(flat, self.near)
