@@ -84,7 +84,7 @@ class HanderCostModel:
             f8(g.joint_lower), f8(g.joint_upper), i8(k.contact_cols),
             *(f8(a) if a.dtype.kind == "f" else i8(a) for a in kernels.sparse_columns(k.W_contact)),
         )  # fmt: skip
-        self._surface_args = (  # kernels.samples_in: link poses, then samples by link
+        self._surface_args = (  # kernels.collisions: link poses, then samples by link
             i8(k.mono_cols),
             *(f8(a) if a.dtype.kind == "f" else i8(a) for a in kernels.sparse_columns(k.W_pose)),
             i8(k.surface_starts), f8(k.surface_p_L), f8(k.surface_p_LB), f8(k.surface_radius),

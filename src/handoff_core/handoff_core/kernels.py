@@ -13,10 +13,9 @@ kernels do the same arithmetic in one pass per batch, row by row:
   with c_v's k nearest vertices among a cell's candidates (`vertex_candidates`);
 - `collisions`: the annealer's collision test (a surface sample below the table top,
   or inside the object by more than the margin), stopping at the first bad sample; the
-  samples are placed link by link from the link poses (`samples_in`), and a link whose
+  samples are placed link by link from the link poses (`_link_in_O`), and a link whose
   samples' bounding sphere clears the object's and the table is not tested;
-- `receiver_costs`: eq 3.6 C_r, the pair terms of eqs 3.7 and 3.8 added to C_h;
-- `surface_points`: the collision samples of a batch in O (for the receiver's tests).
+- `receiver_costs`: eq 3.6 C_r, the pair terms of eqs 3.7 and 3.8 added to C_h.
 
 `python -m handoff_core.kernels --warm` compiles every kernel into numba's cache
 (`__pycache__` beside this file), which `make setup` runs so that the first plan after
@@ -490,40 +489,6 @@ def _link_in_O(R, flat, link, XL):
 
 
 @njit(cache=True)
-def samples_in(q, R, cols, indptr, rows, vals, starts, p_L, U, mono, flat, XL, out):
-    """The collision samples of one grasp (q `(nj,)`, X_OG = R `(4, 4)`) into `out (ns, 3)`
-    in O: the link poses from the sparse pose table (`indptr`, `rows`, `vals` of
-    `sparse_columns(W_pose)`), then link l's samples `p_L[starts[l]:starts[l + 1]]` by
-    its pose. `U`, `mono`, `flat`, `XL`: work buffers, `mono` left holding q's monomials
-    and `flat` the link poses X_GL."""
-    _monomials(q, cols, U, mono)
-    _apply(mono, indptr, rows, vals, flat)
-    for link in range(starts.shape[0] - 1):
-        _link_in_O(R, flat, link, XL)
-        for i in range(starts[link], starts[link + 1]):
-            px, py, pz = p_L[i, 0], p_L[i, 1], p_L[i, 2]
-            for r in range(3):
-                out[i, r] = XL[r, 0] * px + XL[r, 1] * py + XL[r, 2] * pz + XL[r, 3]
-
-
-@njit(cache=True)
-def surface_points(X, q, cols, indptr, rows, vals, starts, p_L, p_LB, r_LB):
-    """Collision samples `(B, ns, 3)` in O of grasps X_OG `(B, 4, 4)`, q `(B, nj)`; the
-    arguments after q are `cost_models`' surface tables (`samples_in`; the spheres
-    `p_LB`, `r_LB` unused here)."""
-    B, nj = q.shape
-    ns = p_L.shape[0]
-    out = np.empty((B, ns, 3))
-    U = np.empty(3 * nj + 1)
-    mono = np.empty(cols.shape[0])
-    flat = np.empty(indptr.shape[0] - 1)
-    XL = np.empty((3, 4))
-    for b in range(B):
-        samples_in(q[b], X[b], cols, indptr, rows, vals, starts, p_L, U, mono, flat, XL, out[b])
-    return out
-
-
-@njit(cache=True)
 def _inside(x, y, z, r2, center, half, kind, prm, table, margin):
     """Whether p_O = (x, y, z) lies deeper than `margin` [m] inside the object: never
     outside the bounding sphere (radius^2 `r2`) or box (`center`, `half`), else by the
@@ -540,35 +505,20 @@ def _inside(x, y, z, r2, center, half, kind, prm, table, margin):
 
 
 @njit(cache=True)
-def mark_inside(p_O, bad, kind, prm, table, radius, center, half, margin):
-    """Set bad[b] where a sample of `p_O (B, ns, 3)` is deeper than `margin` in the object.
-
-    Only samples within the bounding sphere `radius` and the box `center` +- `half`
-    reach the closest-point query (cost_models.HanderCostModel.mark_inside_object).
-    """
-    r2 = radius * radius
-    for b in range(p_O.shape[0]):
-        if bad[b]:
-            continue
-        for i in range(p_O.shape[1]):
-            x, y, z = p_O[b, i, 0], p_O[b, i, 1], p_O[b, i, 2]
-            if _inside(x, y, z, r2, center, half, kind, prm, table, margin):
-                bad[b] = True
-                break
-
-
-@njit(cache=True)
 def collisions(
     X, q, cols, indptr, rows, vals, starts, p_L, p_LB, r_LB, has_table, n_table, h_table,
     kind, prm, table, radius, center, half, margin,
 ):  # fmt: skip
     """`(B,)` bool: a surface sample of grasp b is below the table top or inside the object.
 
-    The samples of `surface_points`, link by link, tested one at a time: n_table . p <
-    h_table is below the table (if `has_table`), then `mark_inside`'s test; a grasp stops
-    at its first bad sample. A link whose samples' bounding sphere (`p_LB`, `r_LB` in its
-    frame) lies outside the object's bounding sphere `radius` and above the table by
-    `SPHERE_SLACK` has no bad sample and is skipped.
+    The gripper's collision samples, link by link (`cost_models`' surface tables: the
+    link poses X_GL from the sparse pose table `indptr`, `rows`, `vals` of the monomials
+    `cols`, then link l's samples `p_L[starts[l]:starts[l + 1]]` placed by X_OG X_GL),
+    tested one at a time: n_table . p < h_table is below the table (if `has_table`),
+    then `_inside`'s test; a grasp stops at its first bad sample. A link whose samples'
+    bounding sphere (`p_LB`, `r_LB` in its frame) lies outside the object's bounding
+    sphere `radius` and above the table by `SPHERE_SLACK` has no bad sample and is
+    skipped.
     """
     B, nj = q.shape
     bad = np.zeros(B, dtype=np.bool_)
@@ -783,10 +733,7 @@ def _compile_all() -> None:
         for grid in ((empty, empty), vertex_candidates(f8((1, 3)), f8((3, 3)), 2, 0.1)):
             hander_costs(p_O, n_O, kind, prm, table, f8((3, 3)), 2, pairs, np.ones(4), gprm, *grid)
         closest_points(kind, prm, table, f8((2, 3)))
-        pts = surface_points(X, q, *surface)
         receiver_costs(f8(2), f8((6, 3)), p_O, f8(3), X, 1.0, 1.0, 1.0)
-        bad = np.zeros(2, dtype=np.bool_)
-        mark_inside(pts, bad, kind, prm, table, 1.0, f8(3), np.ones(3), 0.0)
         collisions(
             X, q, *surface, True, np.ones(3), 0.0, kind, prm, table, 1.0, f8(3), np.ones(3), 0.0
         )

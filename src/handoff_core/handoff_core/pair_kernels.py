@@ -78,7 +78,7 @@ def _shape_poses(X, flat, shape_link, X_LS, out):
 @njit(cache=True)
 def _place_links(R, flat, p_LB, XLs, c_O):
     """Every link's X_OL (top rows) into `XLs (nl, 3, 4)` and its samples' sphere centre
-    into `c_O (nl, 3)`, for X_OG = R and the link poses `flat` of `samples_in`."""
+    into `c_O (nl, 3)`, for X_OG = R and the link poses X_GL `flat` (12 numbers per link)."""
     for link in range(XLs.shape[0]):
         _link_in_O(R, flat, link, XLs[link])
         XL = XLs[link]
