@@ -73,51 +73,50 @@ class IkChain:
 
 
 @njit(cache=True)
-def _skew(v):
-    S = np.zeros((3, 3))
-    S[0, 1], S[0, 2], S[1, 2] = -v[2], v[1], -v[0]
-    S[1, 0], S[2, 0], S[2, 1] = v[2], -v[1], v[0]
-    return S
-
-
-@njit(cache=True)
-def _rotation(axis, angle):
-    """Rot(axis, angle) (3, 3), Rodrigues' formula."""
+def _rotation_into(axis, angle, R):
+    """Rot(axis, angle) into the top-left (3, 3) block of `R`, Rodrigues' formula."""
     st, vt = math.sin(angle), 1.0 - math.cos(angle)
     x, y, z = axis[0], axis[1], axis[2]
-    R = np.empty((3, 3))
     R[0, 0], R[0, 1], R[0, 2] = 1.0 - vt * (y * y + z * z), vt * x * y - st * z, vt * x * z + st * y
     R[1, 0], R[1, 1], R[1, 2] = vt * x * y + st * z, 1.0 - vt * (x * x + z * z), vt * y * z - st * x
     R[2, 0], R[2, 1], R[2, 2] = vt * x * z - st * y, vt * y * z + st * x, 1.0 - vt * (x * x + y * y)
-    return R
 
 
 @njit(cache=True)
-def _compose(X, Y):
-    """X Y of two rigid transforms (4, 4), by hand: numba's @ calls BLAS on tiny arrays."""
-    Z = np.zeros((4, 4))
+def _compose_into(X, Y, Z):
+    """Z = X Y of two rigid transforms (4, 4), by hand (numba's @ calls BLAS on tiny
+    arrays); Z must be neither X nor Y."""
     for i in range(3):
         for j in range(4):
             Z[i, j] = X[i, 0] * Y[0, j] + X[i, 1] * Y[1, j] + X[i, 2] * Y[2, j]
         Z[i, 3] += X[i, 3]
-    Z[3, 3] = 1.0
+    Z[3, 0], Z[3, 1], Z[3, 2], Z[3, 3] = 0.0, 0.0, 0.0, 1.0
+
+
+@njit(cache=True)
+def _compose(X, Y):
+    """X Y of two rigid transforms (4, 4)."""
+    Z = np.empty((4, 4))
+    _compose_into(X, Y, Z)
     return Z
 
 
 @njit(cache=True)
 def chain_fk(X_PJ, axes, X_JT, q):
-    """(p_BJ (n, 3) joint origins, w_B (n, 3) joint axes, X_BT (4, 4)) at q (n,)."""
+    """(p_BJ (n, 3) joint origins, w_B (n, 3) joint axes, X_BT (4, 4)) at q (n,).
+
+    Two 4x4 buffers take turns as the running product (no array per joint)."""
     n = q.shape[0]
     p, w = np.zeros((n, 3)), np.zeros((n, 3))
-    X = np.eye(4)
+    X, Y = np.eye(4), np.empty((4, 4))
     M = np.eye(4)
     for i in range(n):
-        X = _compose(X, X_PJ[i])
+        _compose_into(X, X_PJ[i], Y)
         for r in range(3):
-            p[i, r] = X[r, 3]
-            w[i, r] = X[r, 0] * axes[i, 0] + X[r, 1] * axes[i, 1] + X[r, 2] * axes[i, 2]
-        M[:3, :3] = _rotation(axes[i], q[i])
-        X = _compose(X, M)
+            p[i, r] = Y[r, 3]
+            w[i, r] = Y[r, 0] * axes[i, 0] + Y[r, 1] * axes[i, 1] + Y[r, 2] * axes[i, 2]
+        _rotation_into(axes[i], q[i], M)
+        _compose_into(Y, M, X)
     return p, w, _compose(X, X_JT)
 
 
@@ -217,11 +216,14 @@ def _coefficients(theta):
 def log6(X):
     """[v; w] (6,), the twist whose exponential is X (4, 4)."""
     w, theta = log3(np.ascontiguousarray(X[:3, :3]))
-    p = np.ascontiguousarray(X[:3, 3])
+    px, py, pz = X[0, 3], X[1, 3], X[2, 3]
     alpha, beta, _ = _coefficients(theta)
-    out = np.zeros(6)
-    out[:3] = alpha * p - 0.5 * np.cross(w, p) + beta * _dot3(w, p) * w
-    out[3:] = w
+    bd = beta * (w[0] * px + w[1] * py + w[2] * pz)
+    out = np.empty(6)  # alpha p - (w x p) / 2 + beta (w . p) w, entry by entry
+    out[0] = alpha * px - 0.5 * (w[1] * pz - w[2] * py) + bd * w[0]
+    out[1] = alpha * py - 0.5 * (w[2] * px - w[0] * pz) + bd * w[1]
+    out[2] = alpha * pz - 0.5 * (w[0] * py - w[1] * px) + bd * w[2]
+    out[3], out[4], out[5] = w[0], w[1], w[2]
     return out
 
 
@@ -232,19 +234,46 @@ def jlog6(X):
     [[A, C A], [0, A]] with A = Jlog3(w) = alpha I + beta w w^T + [w]/2 and
     C = d(V^-1(w) p)/dw = (alpha'/theta) p w^T + [p]/2 + (beta'/theta)(w.p) w w^T
     + beta w p^T + beta (w.p) I, where alpha'/theta = -(theta^2 beta'/theta + 2 beta).
+    Entry by entry, in the order of the matrix expressions (the same bits).
     """
     w, theta = log3(np.ascontiguousarray(X[:3, :3]))
-    p = np.ascontiguousarray(X[:3, 3])
+    p = np.empty(3)
+    p[0], p[1], p[2] = X[0, 3], X[1, 3], X[2, 3]
     alpha, beta, bdot = _coefficients(theta)
-    A = alpha * np.eye(3) + beta * np.outer(w, w) + 0.5 * _skew(w)
     wp = _dot3(w, p)
-    v = bdot * wp * w - (theta * theta * bdot + 2.0 * beta) * p
-    C = np.outer(v, w) + beta * np.outer(w, p) + wp * beta * np.eye(3) + 0.5 * _skew(p)
+    g = theta * theta * bdot + 2.0 * beta
+    bw = bdot * wp
+    wpb = wp * beta
     J = np.zeros((6, 6))
-    J[:3, :3] = A
-    J[3:, 3:] = A
-    J[:3, 3:] = _mul(C, A)
+    A = np.empty((3, 3))
+    C = np.empty((3, 3))
+    for i in range(3):
+        v_i = bw * w[i] - g * p[i]
+        for j in range(3):
+            eye = 1.0 if i == j else 0.0
+            A[i, j] = alpha * eye + beta * (w[i] * w[j]) + 0.5 * _skew_entry(w, i, j)
+            C[i, j] = v_i * w[j] + beta * (w[i] * p[j]) + wpb * eye + 0.5 * _skew_entry(p, i, j)
+    for i in range(3):
+        for j in range(3):
+            J[i, j] = A[i, j]
+            J[3 + i, 3 + j] = A[i, j]
+            acc = 0.0
+            for r in range(3):
+                acc += C[i, r] * A[r, j]
+            J[i, 3 + j] = acc
     return J
+
+
+@njit(cache=True)
+def _skew_entry(v, i, j):
+    """Entry (i, j) of the cross-product matrix [v]_x."""
+    if i == j:
+        return 0.0
+    if i == 0:
+        return -v[2] if j == 1 else v[1]
+    if i == 1:
+        return v[2] if j == 0 else -v[0]
+    return -v[1] if j == 0 else v[0]
 
 
 @njit(cache=True)
