@@ -47,6 +47,25 @@ def _models(scene, planner, obj, weights=None):
     }
 
 
+def _receiver_models(obj, gripper, space, hander, **kw):
+    """The receiver's cost model around `hander`, by backend ("numpy", "compiled")."""
+    return {
+        b: ReceiverCostModel(
+            obj,
+            gripper,
+            space,
+            hander,
+            weights=HeuristicWeights(),
+            vertex_k=8,
+            target_angle=np.pi,
+            clearance=0.005,
+            backend=b,
+            **kw,
+        )
+        for b in ("numpy", "compiled")
+    }
+
+
 @pytest.mark.parametrize("name", KNOWN_OBJECT_IDS)
 def test_compiled_costs_and_collisions_equal_the_reference(scene_planner, name):
     scene, planner = scene_planner
@@ -92,21 +111,9 @@ def test_compiled_collisions_skip_only_links_that_cannot_fail(scene_planner, gri
         top = float(obj.half_extents[2]) + 0.02
         X_OGh = make_pose(np.diag([1.0, -1.0, -1.0]), np.array([0.0, 0.0, top]))
         hander = HanderObstacle(gripper, X_OGh, gripper.q_open)
-        receivers = {
-            b: ReceiverCostModel(
-                obj,
-                gripper,
-                space,
-                hander,
-                weights=HeuristicWeights(),
-                vertex_k=8,
-                target_angle=np.pi,
-                clearance=0.005,
-                place_planes=place_planes(obj, np.eye(3)),
-                backend=b,
-            )
-            for b in ("numpy", "compiled")
-        }
+        receivers = _receiver_models(
+            obj, gripper, space, hander, place_planes=place_planes(obj, np.eye(3))
+        )
         X_OG, _, q = receivers["numpy"].grasps(space.random(1500, rng))
         X_OG[:, :3, 3] *= rng.uniform(0.8, 1.8, (len(X_OG), 1))
         verdict = receivers["numpy"].collides(X_OG, q)
@@ -130,20 +137,7 @@ def test_compiled_receiver_costs_equal_the_reference(scene_planner):
     space = GraspStateSpace.for_grasp(obj, gripper)
     X_OGh, _ = space.to_grasps(np.array([[0.0, 0.9, 0.0, -0.5, 0.0, 0.0, 0.2, 0.2]]))
     hander = HanderObstacle(gripper, X_OGh[0], gripper.q_open)
-    models = {
-        b: ReceiverCostModel(
-            obj,
-            gripper,
-            space,
-            hander,
-            weights=HeuristicWeights(),
-            vertex_k=8,
-            target_angle=np.pi,
-            clearance=0.005,
-            backend=b,
-        )
-        for b in ("numpy", "compiled")
-    }
+    models = _receiver_models(obj, gripper, space, hander)
     s = space.random(400, np.random.default_rng(3))
     np.testing.assert_allclose(models["compiled"](s), models["numpy"](s), rtol=1e-12)
     feasible = models["numpy"].feasible(s)

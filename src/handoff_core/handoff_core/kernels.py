@@ -489,6 +489,16 @@ def _link_in_O(R, flat, link, XL):
 
 
 @njit(cache=True)
+def _placed(XL, p, i):
+    """Row i of `p (m, 3)` placed by XL `(3, 4)` (the top rows of a pose): (x, y, z)."""
+    px, py, pz = p[i, 0], p[i, 1], p[i, 2]
+    x = XL[0, 0] * px + XL[0, 1] * py + XL[0, 2] * pz + XL[0, 3]
+    y = XL[1, 0] * px + XL[1, 1] * py + XL[1, 2] * pz + XL[1, 3]
+    z = XL[2, 0] * px + XL[2, 1] * py + XL[2, 2] * pz + XL[2, 3]
+    return x, y, z
+
+
+@njit(cache=True)
 def _inside(x, y, z, r2, center, half, kind, prm, table, margin):
     """Whether p_O = (x, y, z) lies deeper than `margin` [m] inside the object: never
     outside the bounding sphere (radius^2 `r2`) or box (`center`, `half`), else by the
@@ -536,10 +546,7 @@ def collisions(
             if starts[link] == starts[link + 1]:
                 continue
             _link_in_O(R, flat, link, XL)
-            bx, by, bz = p_LB[link, 0], p_LB[link, 1], p_LB[link, 2]
-            cx = XL[0, 0] * bx + XL[0, 1] * by + XL[0, 2] * bz + XL[0, 3]
-            cy = XL[1, 0] * bx + XL[1, 1] * by + XL[1, 2] * bz + XL[1, 3]
-            cz = XL[2, 0] * bx + XL[2, 1] * by + XL[2, 2] * bz + XL[2, 3]
+            cx, cy, cz = _placed(XL, p_LB, link)
             reach = r_LB[link] + SPHERE_SLACK
             clear = math.sqrt(cx * cx + cy * cy + cz * cz) >= radius + reach
             if clear and has_table:
@@ -548,10 +555,7 @@ def collisions(
             if clear:
                 continue
             for i in range(starts[link], starts[link + 1]):
-                px, py, pz = p_L[i, 0], p_L[i, 1], p_L[i, 2]
-                x = XL[0, 0] * px + XL[0, 1] * py + XL[0, 2] * pz + XL[0, 3]
-                y = XL[1, 0] * px + XL[1, 1] * py + XL[1, 2] * pz + XL[1, 3]
-                z = XL[2, 0] * px + XL[2, 1] * py + XL[2, 2] * pz + XL[2, 3]
+                x, y, z = _placed(XL, p_L, i)
                 if has_table and x * n_table[0] + y * n_table[1] + z * n_table[2] < h_table:
                     bad[b] = True
                     break
@@ -667,6 +671,11 @@ CACHE_STAMP = "handoff_kernels.sources.sha256"
 """The file in `__pycache__` holding the digest of the compiled modules' sources."""
 
 
+def _cache_dir() -> Path:
+    """numba's cache of this package's kernels: `__pycache__` beside this file."""
+    return Path(__file__).resolve().parent / "__pycache__"
+
+
 def compiled_sources() -> list[Path]:
     """This package's modules that define numba kernels, in name order."""
     here = Path(__file__).resolve().parent
@@ -686,7 +695,7 @@ def drop_stale_cache(cache: Path | None = None, digest: str | None = None) -> in
     `__pycache__`) unless they were compiled from the sources of `digest` (default
     `sources_digest()`), as `CACHE_STAMP` there says; returns how many files were
     removed. `warm` writes the stamp once every kernel is compiled."""
-    cache = Path(__file__).resolve().parent / "__pycache__" if cache is None else cache
+    cache = _cache_dir() if cache is None else cache
     stamp = cache / CACHE_STAMP
     digest = sources_digest() if digest is None else digest
     if stamp.is_file() and stamp.read_text(encoding="utf-8").strip() == digest:
@@ -703,7 +712,7 @@ def warm() -> None:
     after dropping a cache compiled from other sources (`drop_stale_cache`)."""
     drop_stale_cache()
     _compile_all()
-    cache = Path(__file__).resolve().parent / "__pycache__"
+    cache = _cache_dir()
     if cache.is_dir():
         (cache / CACHE_STAMP).write_text(sources_digest() + "\n", encoding="utf-8")
 

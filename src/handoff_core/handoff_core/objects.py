@@ -227,11 +227,10 @@ class GraspObject:
         """
         if isinstance(self._shape, _PRIMITIVE_SHAPES):
             return self.closest_points(p_OQ)
-        q = _as_points(p_OQ, "p_OQ")
-        batch = q.shape[:-1]
-        flat = np.ascontiguousarray(q.reshape(-1, 3))
-        if flat.shape[0] == 0:
-            return ClosestPoints(np.zeros((*batch, 3)), np.zeros((*batch, 3)), np.zeros(batch))
+        return self._batched(p_OQ, lambda flat: self._mesh_near(flat, within))
+
+    def _mesh_near(self, flat: np.ndarray, within: float) -> tuple[np.ndarray, ...]:
+        """`closest_points_near` of a mesh for points `flat (M, 3)`: (points, normals, d)."""
         ks = self.kernel_shape
         p, n, d = kernels.closest_points(ks.kind, ks.prm, ks.table, flat)
         cell, origin = ks.prm[3], ks.prm[:3]
@@ -245,23 +244,30 @@ class GraspObject:
         d = np.maximum(lower, within + FIELD_SLACK)  # far: a lower bound above `within`
         if near.size:
             p[near], n[near], d[near] = self._shape.query(flat[near])
-        return ClosestPoints(p.reshape(*batch, 3), n.reshape(*batch, 3), d.reshape(batch))
+        return p, n, d
 
     def reference_closest_points(self, p_OQ: np.ndarray) -> ClosestPoints:
         """`closest_points` by the numpy implementation of every shape (the reference)."""
         return self._closest(p_OQ, compiled=False)
 
     def _closest(self, p_OQ: np.ndarray, compiled: bool) -> ClosestPoints:
+        if not compiled:
+            return self._batched(p_OQ, self._shape.query)
+        ks = self.kernel_shape
+        return self._batched(
+            p_OQ, lambda flat: kernels.closest_points(ks.kind, ks.prm, ks.table, flat)
+        )
+
+    @staticmethod
+    def _batched(p_OQ: np.ndarray, answer) -> ClosestPoints:
+        """`answer(flat (M, 3))` -> (points, normals, distances) of `p_OQ (..., 3)` as
+        points of one C-contiguous array, reshaped back to the batch (empty: zeros)."""
         q = _as_points(p_OQ, "p_OQ")
         batch = q.shape[:-1]
-        flat = q.reshape(-1, 3)
+        flat = np.ascontiguousarray(q.reshape(-1, 3))
         if flat.shape[0] == 0:
             return ClosestPoints(np.zeros((*batch, 3)), np.zeros((*batch, 3)), np.zeros(batch))
-        if compiled:
-            ks = self.kernel_shape
-            p, n, d = kernels.closest_points(ks.kind, ks.prm, ks.table, np.ascontiguousarray(flat))
-        else:
-            p, n, d = self._shape.query(flat)
+        p, n, d = answer(flat)
         return ClosestPoints(p.reshape(*batch, 3), n.reshape(*batch, 3), d.reshape(batch))
 
     def nearest_vertex_distances(self, p_OQ: np.ndarray, k: int) -> np.ndarray:

@@ -21,7 +21,7 @@ import math
 import numpy as np
 from numba import njit
 
-from handoff_core.kernels import SPHERE_SLACK, _apply, _inside, _link_in_O, _monomials
+from handoff_core.kernels import SPHERE_SLACK, _apply, _inside, _link_in_O, _monomials, _placed
 
 
 @njit(cache=True)
@@ -81,21 +81,7 @@ def _place_links(R, flat, p_LB, XLs, c_O):
     into `c_O (nl, 3)`, for X_OG = R and the link poses X_GL `flat` (12 numbers per link)."""
     for link in range(XLs.shape[0]):
         _link_in_O(R, flat, link, XLs[link])
-        XL = XLs[link]
-        for r in range(3):
-            c_O[link, r] = (
-                XL[r, 0] * p_LB[link, 0] + XL[r, 1] * p_LB[link, 1] + XL[r, 2] * p_LB[link, 2]
-            ) + XL[r, 3]
-
-
-@njit(cache=True)
-def _sample(XL, p_L, i):
-    """Sample i of `p_L` placed by XL `(3, 4)`: (x, y, z) in O."""
-    px, py, pz = p_L[i, 0], p_L[i, 1], p_L[i, 2]
-    x = XL[0, 0] * px + XL[0, 1] * py + XL[0, 2] * pz + XL[0, 3]
-    y = XL[1, 0] * px + XL[1, 1] * py + XL[1, 2] * pz + XL[1, 3]
-    z = XL[2, 0] * px + XL[2, 1] * py + XL[2, 2] * pz + XL[2, 3]
-    return x, y, z
+        c_O[link, 0], c_O[link, 1], c_O[link, 2] = _placed(XLs[link], p_LB, link)
 
 
 @njit(cache=True)
@@ -126,6 +112,10 @@ def receiver_collisions(
     r2 = radius * radius
     h_r2 = (h_radius + clearance) ** 2
     h_reach2, r_reach2 = _reaches(h_half, clearance), _reaches(r_half, clearance)
+    plane_norm = np.empty(planes.shape[0])
+    for k in range(planes.shape[0]):
+        n = planes[k]
+        plane_norm[k] = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
     for b in range(B):
         R = X[b]
         _monomials(q[b], cols, U, mono)
@@ -137,7 +127,7 @@ def receiver_collisions(
             if math.sqrt(cx * cx + cy * cy + cz * cz) >= radius + reach:
                 continue
             for i in range(starts[link], starts[link + 1]):
-                x, y, z = _sample(XLs[link], p_L, i)
+                x, y, z = _placed(XLs[link], p_L, i)
                 if _inside(x, y, z, r2, center, half, kind, prm, table, margin):
                     bad[b] = True
                     break
@@ -148,8 +138,7 @@ def receiver_collisions(
         if planes.shape[0]:  # 2. some place plane with every sample on or above it
             placeable = False
             for k in range(planes.shape[0]):
-                n = planes[k]
-                n_norm = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+                n, n_norm = planes[k], plane_norm[k]
                 above = True
                 for link in range(nl):
                     if starts[link] == starts[link + 1]:
@@ -159,7 +148,7 @@ def receiver_collisions(
                     if c[0] * n[0] + c[1] * n[1] + c[2] * n[2] - n[3] - reach >= 0.0:
                         continue
                     for i in range(starts[link], starts[link + 1]):
-                        x, y, z = _sample(XLs[link], p_L, i)
+                        x, y, z = _placed(XLs[link], p_L, i)
                         if x * n[0] + y * n[1] + z * n[2] - n[3] < 0.0:
                             above = False
                             break
@@ -180,7 +169,7 @@ def receiver_collisions(
             if dx * dx + dy * dy + dz * dz >= far * far:
                 continue
             for i in range(starts[link], starts[link + 1]):
-                x, y, z = _sample(XLs[link], p_L, i)
+                x, y, z = _placed(XLs[link], p_L, i)
                 dx, dy, dz = x - h_center[0], y - h_center[1], z - h_center[2]
                 if dx * dx + dy * dy + dz * dz < h_r2 and _near(
                     x, y, z, h_X_OS, h_half, h_is_cyl, clearance, h_reach2
