@@ -9,6 +9,8 @@ accumulates into the `PhaseStats` of the current phase:
 - minimum robot-robot distance d_AB = min over link pairs of the signed distance
   between their collision shapes [m] (`getClosestPoints(A, B, horizon)`, negative when
   penetrating), every `distance_every` steps; beyond `horizon` it is reported as inf;
+  each query measures only the pairs nearer than the phase's minimum so far (the same
+  minimum, at a fraction of the cost while the arms are apart);
 - support contact: the object touching the table or the floor while `airborne` is set
   (from the lift-off to the place's descent);
 - object displacement in the holding hand: with X_GO(t) = X_WG(t)^-1 X_WO(t) the
@@ -120,9 +122,13 @@ class StepMonitor:
         return invert_pose(unit.arm.palm_pose()) @ self.world.object.pose()
 
     # ------------------------------------------------------------------ measurements
-    def robot_distance(self) -> float:
-        """Minimum signed distance [m] between the two arms' collision shapes (inf if far)."""
-        points = self.client.getClosestPoints(self.a.id, self.b.id, self.horizon)
+    def robot_distance(self, below: float = math.inf) -> float:
+        """Minimum signed distance [m] between the two arms' collision shapes: inf when it is
+        beyond the horizon, or beyond `below` [m] (the phase's minimum so far: only a
+        nearer pair can lower it, and PyBullet measures no pair beyond the distance it is
+        given, the dearest part of a step's monitoring when the arms are far apart)."""
+        horizon = max(min(self.horizon, below), 0.0)  # touching pairs always
+        points = self.client.getClosestPoints(self.a.id, self.b.id, horizon)
         return min((float(p[8]) for p in points), default=math.inf)
 
     def robot_contacts(self) -> list[tuple[str, str]]:
@@ -154,7 +160,9 @@ class StepMonitor:
                     s.robot_contact_links.append(pair)
             s.min_robot_distance = min(s.min_robot_distance, 0.0)
         if self._count % self.distance_every == 0 or contacts:
-            s.min_robot_distance = min(s.min_robot_distance, self.robot_distance())
+            s.min_robot_distance = min(
+                s.min_robot_distance, self.robot_distance(below=s.min_robot_distance)
+            )
         if self.airborne:
             support = self.support_contacts()
             if support:
