@@ -38,6 +38,8 @@ def rotvec_to_matrix(rotvec: np.ndarray) -> np.ndarray:
 def quat_to_matrix(q_xyzw: np.ndarray) -> np.ndarray:
     """Unit quaternions `(..., 4)` as [x, y, z, w] to rotation matrices `(..., 3, 3)`."""
     q = np.asarray(q_xyzw, dtype=float)
+    if q.shape == (4,):
+        return _quat_to_matrix_one(q)
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     return np.stack(
@@ -47,6 +49,22 @@ def quat_to_matrix(q_xyzw: np.ndarray) -> np.ndarray:
             np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
         ],
         axis=-2,
+    )
+
+
+def _quat_to_matrix_one(q: np.ndarray) -> np.ndarray:
+    """`quat_to_matrix` of one quaternion in Python floats: the same operations in the same
+    order (the norm's sum of squares as numpy sums four numbers), so the same bits, at a
+    tenth of the time (the simulator reads two poses a step)."""
+    x, y, z, w = (float(v) for v in q)
+    n = math.sqrt(((x * x + y * y) + z * z) + w * w)
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
     )
 
 

@@ -198,9 +198,27 @@ class Trajectory:
         return pos, vel
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """(q (n,) [rad], dq/dt (n,) [rad/s]) of (1) at time t [s]."""
-        pos, vel = self.sample_many(np.array([t]))
-        return pos[0], vel[0]
+        """(q (n,) [rad], dq/dt (n,) [rad/s]) of (1) at time t [s]: `sample_many`'s
+        arithmetic for one time, in the same order (the same bits), without its masks and
+        index arrays (an executor samples its trajectory at every physics step)."""
+        t = float(t)
+        times, q = self.times, self.positions
+        if not times[0] <= t <= times[-1] or len(times) == 1:
+            return (q[0] if t <= times[0] else q[-1]).copy(), np.zeros(q.shape[1])
+        i = min(max(int(np.searchsorted(times, t, side="right")) - 1, 0), len(times) - 2)
+        h = float(times[i + 1] - times[i])
+        s = float(t - times[i]) / h
+        v = self.point_velocities()
+        q0, q1, v0, v1 = q[i], q[i + 1], v[i], v[i + 1]
+        s2, s3 = s * s, s * s * s
+        pos = (
+            (2 * s3 - 3 * s2 + 1) * q0
+            + (s3 - 2 * s2 + s) * h * v0
+            + (-2 * s3 + 3 * s2) * q1
+            + (s3 - s2) * h * v1
+        )
+        vel = (6 * s2 - 6 * s) * (q0 - q1) / h + (3 * s2 - 4 * s + 1) * v0 + (3 * s2 - 2 * s) * v1
+        return pos, vel
 
     def position_at(self, t: float) -> np.ndarray:
         """q (n,) [rad] of (1) at time t [s]."""
