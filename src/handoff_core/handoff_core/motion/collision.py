@@ -30,6 +30,8 @@ from __future__ import annotations
 import enum
 import functools
 import hashlib
+import threading
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -75,13 +77,33 @@ def box_geometry(size: np.ndarray) -> coal.Box:
     return coal.Box(x, y, z)
 
 
+_MESH_GEOMETRIES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+"""mesh -> (its content hash, its coal geometry): `mesh_geometry`'s cache."""
+_MESH_GEOMETRIES_LOCK = threading.Lock()
+
+
 def mesh_geometry(mesh: trimesh.Trimesh) -> coal.CollisionGeometry:
     """coal geometry of a closed triangle mesh given in its own frame [m].
 
     A convex mesh becomes a `coal.Convex` (GJK, supports the negative margin of the
     approach mode); any other mesh a `coal.BVHModelOBBRSS` of its triangles (surface only:
-    a link wholly inside the mesh is not detected, and no negative margin).
+    a link wholly inside the mesh is not detected, and no negative margin). Built once per
+    mesh while it lives and its content (trimesh's hash) is unchanged: the executive
+    attaches the held object to a hand for every candidate it checks, and coal reads a
+    geometry without changing it, so the checkers share one.
     """
+    content = hash(mesh)
+    with _MESH_GEOMETRIES_LOCK:
+        hit = _MESH_GEOMETRIES.get(mesh)
+    if hit is not None and hit[0] == content:
+        return hit[1]
+    geometry = _build_mesh_geometry(mesh)
+    with _MESH_GEOMETRIES_LOCK:
+        _MESH_GEOMETRIES[mesh] = (content, geometry)
+    return geometry
+
+
+def _build_mesh_geometry(mesh: trimesh.Trimesh) -> coal.CollisionGeometry:
     vertices = np.asarray(mesh.vertices, dtype=float)
     faces = np.asarray(mesh.faces, dtype=np.int64)
     if len(vertices) < 4 or len(faces) < 4:

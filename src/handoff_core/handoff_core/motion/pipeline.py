@@ -120,7 +120,6 @@ class MotionPlanner:
         self.scene = scene
         self.arms = arms
         self.params = params
-        self._mesh_cache: dict[int, tuple[trimesh.Trimesh, object]] = {}
         self._hand_cache: dict[tuple[str, bytes], ArmGeometry] = {}
 
     @classmethod
@@ -254,14 +253,6 @@ class MotionPlanner:
             )
         return self._hand_cache[key]
 
-    def _object_geometry(self, mesh: trimesh.Trimesh):
-        key = id(mesh)
-        hit = self._mesh_cache.get(key)
-        if hit is None or hit[0] is not mesh:
-            self._mesh_cache = {key: (mesh, mesh_geometry(mesh))}
-            hit = self._mesh_cache[key]
-        return hit[1]
-
     def obstacles(self, arm: str, world: WorldState) -> list[Obstacle]:
         """Table, object and the other arms at their current joints and finger postures,
         in arm's base frame B."""
@@ -270,7 +261,7 @@ class MotionPlanner:
         table = self.scene.table
         out = [Obstacle("table", "table", box_geometry(table.size), X_BW @ table.X_WT)]
         if world.object_mesh is not None and world.X_WO is not None:
-            geom = self._object_geometry(world.object_mesh)
+            geom = mesh_geometry(world.object_mesh)
             out.append(Obstacle(world.object_name, "object", geom, X_BW @ world.X_WO))
         for other, e in self.arms.items():
             if other == arm:
