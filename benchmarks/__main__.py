@@ -16,6 +16,7 @@ SECTIONS = (
     "trial",
     "driver",
     "handoff",
+    "execution",
     "replan",
     "mesh",
     "scenes",
