@@ -157,12 +157,18 @@ class GraspChecks:
         q0 = np.asarray(hand.q_fingers, dtype=float)
         q1 = self.hands.grippers[self.receiver].more_open(q0, q_release)
         world = self.motion.home_world()
-        checkers = [
-            self.hands.with_hands({self.receiver: replace(hand, q_fingers=q)}).checker(
-                self.receiver, world
-            )
-            for q in sweep_postures(q0, q1, p.sweep_samples)
-        ]
+        postures = sweep_postures(q0, q1, p.sweep_samples)
+        checkers: list = [None] * len(postures)  # built when first asked, in sweep order
+
+        def free(q_arm: np.ndarray) -> bool:
+            for k, q in enumerate(postures):
+                if checkers[k] is None:
+                    hands = self.hands.with_hands({self.receiver: replace(hand, q_fingers=q)})
+                    checkers[k] = hands.checker(self.receiver, world)
+                if not checkers[k].is_valid(q_arm, CheckMode.EXACT):
+                    return False
+            return True
+
         X_OG = invert_pose(hand.X_GO)
         rng = np.random.default_rng(seed)
         for h in np.arange(p.release_height, p.max_release_height + 1e-9, RELEASE_STEP):
@@ -170,7 +176,7 @@ class GraspChecks:
                 X_WO = X_WO_final.copy()
                 X_WO[2, 3] += h + p.release_clearance
                 ik = kin.ik(self._X_B(self.receiver, X_WO @ X_OG), restarts=4, rng=rng)
-                if ik.success and all(c.is_valid(ik.q, CheckMode.EXACT) for c in checkers):
+                if ik.success and free(ik.q):
                     return Release(float(h), ik.q, X_WO_final)
         return None
 
