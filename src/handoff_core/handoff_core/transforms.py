@@ -41,15 +41,8 @@ def quat_to_matrix(q_xyzw: np.ndarray) -> np.ndarray:
     if q.shape == (4,):
         return _quat_to_matrix_one(q)
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        axis=-2,
-    )
+    rows = _rotation_rows(q[..., 0], q[..., 1], q[..., 2], q[..., 3])
+    return np.stack([np.stack(row, -1) for row in rows], axis=-2)
 
 
 def _quat_to_matrix_one(q: np.ndarray) -> np.ndarray:
@@ -58,14 +51,16 @@ def _quat_to_matrix_one(q: np.ndarray) -> np.ndarray:
     tenth of the time (the simulator reads two poses a step)."""
     x, y, z, w = (float(v) for v in q)
     n = math.sqrt(((x * x + y * y) + z * z) + w * w)
-    x, y, z, w = x / n, y / n, z / n, w / n
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    return np.array(_rotation_rows(x / n, y / n, z / n, w / n))
+
+
+def _rotation_rows(x, y, z, w) -> list[list]:
+    """The rows of the rotation of the unit quaternion (x, y, z, w): floats or arrays."""
+    return [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ]
 
 
 def matrix_to_quat(R: np.ndarray) -> np.ndarray:

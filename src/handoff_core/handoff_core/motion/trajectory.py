@@ -46,6 +46,24 @@ JUNCTION_TOLERANCE = 1e-6
 `concatenate` (the same configuration up to floating-point noise)."""
 
 
+def _hermite(s, h, q0, q1, v0, v1):
+    """The cubic Hermite segment of (1) at s in [0, 1] of a segment of h [s]: (q, dq/dt).
+
+    s and h are floats (one time) or (M, 1) arrays (M times), q0, q1, v0, v1 the knots'
+    positions and velocities, (n,) or (M, n); the same operations in the same order
+    either way, so one time gives the bits of a batch.
+    """
+    s2, s3 = s * s, s * s * s
+    pos = (
+        (2 * s3 - 3 * s2 + 1) * q0
+        + (s3 - 2 * s2 + s) * h * v0
+        + (-2 * s3 + 3 * s2) * q1
+        + (s3 - s2) * h * v1
+    )
+    vel = (6 * s2 - 6 * s) * (q0 - q1) / h + (3 * s2 - 4 * s + 1) * v0 + (3 * s2 - 2 * s) * v1
+    return pos, vel
+
+
 @dataclass(frozen=True)
 class Trajectory:
     """times (N,) [s], positions (N, n) [rad], optional velocities / accelerations (N, n).
@@ -184,23 +202,13 @@ class Trajectory:
         h = (times[i + 1] - times[i])[:, None]
         s = ((ti - times[i])[:, None]) / h
         v = self.point_velocities()
-        q0, q1, v0, v1 = q[i], q[i + 1], v[i], v[i + 1]
-        s2, s3 = s * s, s * s * s
-        pos[inside] = (
-            (2 * s3 - 3 * s2 + 1) * q0
-            + (s3 - 2 * s2 + s) * h * v0
-            + (-2 * s3 + 3 * s2) * q1
-            + (s3 - s2) * h * v1
-        )
-        vel[inside] = (
-            (6 * s2 - 6 * s) * (q0 - q1) / h + (3 * s2 - 4 * s + 1) * v0 + (3 * s2 - 2 * s) * v1
-        )
+        pos[inside], vel[inside] = _hermite(s, h, q[i], q[i + 1], v[i], v[i + 1])
         return pos, vel
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(q (n,) [rad], dq/dt (n,) [rad/s]) of (1) at time t [s]: `sample_many`'s
-        arithmetic for one time, in the same order (the same bits), without its masks and
-        index arrays (an executor samples its trajectory at every physics step)."""
+        `_hermite` for one time (the same bits), without its masks and index arrays (an
+        executor samples its trajectory at every physics step)."""
         t = float(t)
         times, q = self.times, self.positions
         if not times[0] <= t <= times[-1] or len(times) == 1:
@@ -209,16 +217,7 @@ class Trajectory:
         h = float(times[i + 1] - times[i])
         s = float(t - times[i]) / h
         v = self.point_velocities()
-        q0, q1, v0, v1 = q[i], q[i + 1], v[i], v[i + 1]
-        s2, s3 = s * s, s * s * s
-        pos = (
-            (2 * s3 - 3 * s2 + 1) * q0
-            + (s3 - 2 * s2 + s) * h * v0
-            + (-2 * s3 + 3 * s2) * q1
-            + (s3 - s2) * h * v1
-        )
-        vel = (6 * s2 - 6 * s) * (q0 - q1) / h + (3 * s2 - 4 * s + 1) * v0 + (3 * s2 - 2 * s) * v1
-        return pos, vel
+        return _hermite(s, h, q[i], q[i + 1], v[i], v[i + 1])
 
     def position_at(self, t: float) -> np.ndarray:
         """q (n,) [rad] of (1) at time t [s]."""
