@@ -16,17 +16,18 @@ both its closed posture and its opened one (the release: `GripperModel.more_open
 the closed and the pre-grasp posture).
 
 `place_planes` lists the distinct planes (P, 4) = [n_O, h] of the equivalent final
-orientations; `placeable` tests batches of samples against them. It is a necessary
-condition of the executive's release check (`execution.choice.release_height`, which
-also asks for the receiver arm's IK there and sweeps the opening fingers), cheap enough
-for the annealing's feasibility test.
+orientations (for a round object, which rests on any point of its surface, the
+`object_symmetry.round_directions` as n_O); `placeable` tests batches of samples
+against them. It is a necessary condition of the executive's release check
+(`execution.choice.release_height`, which also asks for the receiver arm's IK there and
+sweeps the opening fingers), cheap enough for the annealing's feasibility test.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from handoff_core.object_symmetry import symmetries
+from handoff_core.object_symmetry import is_round, round_directions, symmetries
 from handoff_core.objects import GraspObject
 
 PLANE_DECIMALS = 9
@@ -35,13 +36,15 @@ PLANE_DECIMALS = 9
 
 def place_planes(obj: GraspObject, R_WO_final: np.ndarray) -> np.ndarray:
     """`(P, 4)` distinct table planes [n_O, h] in O of `obj` resting at `R_WO_final` (3, 3)
-    or at any orientation equivalent to it under the object's symmetries."""
+    or at any orientation equivalent to it under the object's symmetries (a round
+    object: resting with any of the `round_directions` up)."""
     R = np.asarray(R_WO_final, dtype=float)[:3, :3]
     V = np.asarray(obj.vertices, dtype=float)
-    planes = []
-    for S in symmetries(obj):
-        n_O = (R @ S).T[:, 2]  # world up in O at the orientation R S
-        planes.append(np.concatenate([n_O, [float(np.min(V @ n_O))]]))
+    if is_round(obj):
+        ups = round_directions()
+    else:  # world up in O at each orientation R S
+        ups = np.array([(R @ S).T[:, 2] for S in symmetries(obj)])
+    planes = [np.concatenate([n_O, [float(np.min(V @ n_O))]]) for n_O in ups]
     return np.unique(np.round(np.array(planes), PLANE_DECIMALS), axis=0)
 
 

@@ -13,9 +13,9 @@ whether a candidate can also do what comes after it:
 - `receiver_order`: the receiver grasps with a receiver IK solution where the object is
   held, in q_r order, those that can set it down first;
 - `release_height`: how low above its final pose (or a pose equivalent to it under the
-  object's symmetries: a cube may be set down on any face) the receiver can let the
-  object go without its opening hand touching the table (None: the fingers are under
-  the object, it cannot be set down);
+  object's symmetries: a cube may be set down on any face; a ball resting on any point,
+  `round_targets`) the receiver can let the object go without its opening hand touching
+  the table (None: the fingers are under the object, it cannot be set down);
 - `sweep_conflict`: a hand's fingers sweeping from one posture to another (the
   receiver's closing, the hander's opening) against the other arm and hand, and
   `retreat_conflict`: the hander's straight retreat against the receiver holding the
@@ -41,12 +41,17 @@ from handoff_core.execution.params import ExecutionParams
 from handoff_core.finger_sweep import sweep_postures
 from handoff_core.motion.collision import CheckMode
 from handoff_core.motion.types import WorldState
+from handoff_core.object_symmetry import is_round, rotation_taking, round_directions
 from handoff_core.objects import GraspObject
 from handoff_core.results import RankedGrasp, ReceiverPair, RejectionCode
-from handoff_core.transforms import invert_pose
+from handoff_core.transforms import invert_pose, make_pose, rpy_to_matrix
 
 RELEASE_STEP = 0.005
 """Height step [m] of the release-height search."""
+ROUND_TILTS = 6
+"""A round object's resting directions tried per release (`GraspChecks.round_targets`)."""
+ROUND_YAWS = (0.0, 2.0 * np.pi / 3.0, -2.0 * np.pi / 3.0)
+"""Turns [rad] about world z tried for each resting direction of a round object."""
 
 
 @dataclass(frozen=True)
@@ -79,6 +84,7 @@ class GraspChecks:
         self.params = params
         self.X_WO_target = X_WO_target
         self.rotations = symmetries(obj)
+        self.round = is_round(obj)
         self.targets = equivalent_poses(X_WO_target, self.rotations)
         self.hander, self.receiver = hander, receiver
 
@@ -143,7 +149,8 @@ class GraspChecks:
 
         Heights h run from `release_height` to `max_release_height` in RELEASE_STEP
         steps, and for each every pose equivalent to the final one under the object's
-        symmetries (`final_pose`, the literal pose first); the first (h, pose) at which the
+        symmetries (`final_pose`, the literal pose first; a round object's
+        `round_targets` for this hand); the first (h, pose) at which the
         receiver has an IK solution q for its palm with the object (held at hand.X_GO)
         at the pose raised by h + `release_clearance`, and its hand is free of the table
         and the hander at home while the fingers open from hand.q_fingers to
@@ -170,15 +177,34 @@ class GraspChecks:
             return True
 
         X_OG = invert_pose(hand.X_GO)
+        if targets is None:
+            targets = self.round_targets(X_OG) if self.round else self.targets
         rng = np.random.default_rng(seed)
         for h in np.arange(p.release_height, p.max_release_height + 1e-9, RELEASE_STEP):
-            for X_WO_final in self.targets if targets is None else targets:
+            for X_WO_final in targets:
                 X_WO = X_WO_final.copy()
                 X_WO[2, 3] += h + p.release_clearance
                 ik = kin.ik(self._X_B(self.receiver, X_WO @ X_OG), restarts=4, rng=rng)
                 if ik.success and free(ik.q):
                     return Release(float(h), ik.q, X_WO_final)
         return None
+
+    def round_targets(self, X_OG: np.ndarray) -> list[np.ndarray]:
+        """Final poses of a round object held at X_OG: at the scene's final position,
+        resting with world up along -z_G in O (the palm straight above the object, its
+        fingers the highest they can be) or along the ROUND_TILTS - 1 `round_directions`
+        nearest to it, each turned by the ROUND_YAWS about world z (for the arm's reach);
+        the palm-down ones first."""
+        down_O = -np.asarray(X_OG, dtype=float)[:3, 2]  # world up in O, palm above
+        lattice = round_directions()
+        nearest = lattice[np.argsort(-(lattice @ down_O))[: ROUND_TILTS - 1]]
+        p_WO = self.X_WO_target[:3, 3]
+        out = []
+        for up_O in (down_O, *nearest):
+            R_WO = rotation_taking(up_O, np.array([0.0, 0.0, 1.0]))
+            for yaw in ROUND_YAWS:
+                out.append(make_pose(rpy_to_matrix(np.array([0.0, 0.0, yaw])) @ R_WO, p_WO))
+        return out
 
     def receiver_order(
         self, pairs: list[ReceiverPair], X_BO: np.ndarray

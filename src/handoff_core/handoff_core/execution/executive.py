@@ -115,7 +115,7 @@ from handoff_core.results import (
 )
 from handoff_core.scene import Scene, load_scene
 from handoff_core.sim.trial import CLOSER_PRE_GRASP, approach_posture, blend_posture
-from handoff_core.transforms import angle_between, invert_pose
+from handoff_core.transforms import angle_between, invert_pose, make_pose
 
 HANDER, RECEIVER = "hander", "receiver"
 
@@ -464,7 +464,7 @@ class HandoffExecutive:
                 self._end(False, exc.message)
             r.X_WO_final = self.world.object_pose()
             r.final_position_error, r.final_rotation_error = pose_error(
-                r.X_WO_final, self.X_WO_target, self.checks.rotations
+                r.X_WO_final, self.X_WO_target, self.checks.rotations, self.checks.round
             )
             r.success = r.failure is HandoffFailure.NONE
             r.sim_time = self.world.time
@@ -996,7 +996,10 @@ class HandoffExecutive:
     # ------------------------------------------------------------------ 5. place
     def _release(self, X_WO_final: np.ndarray | None = None) -> Release:
         """Where the receiver lets go, for its hand as it holds the object now (at the
-        final pose X_WO_final, default: any pose equivalent to the scene's)."""
+        final pose X_WO_final, default: any pose equivalent to the scene's; a round
+        object at X_WO_final's place as it is held now, the hand kept as it is)."""
+        if X_WO_final is not None and self.checks.round:
+            X_WO_final = make_pose(self.world.object_pose()[:3, :3], X_WO_final[:3, 3])
         release = self.checks.release_height(
             self._hand(RECEIVER, held=True),
             self.pre_shape[RECEIVER],
@@ -1094,7 +1097,9 @@ class HandoffExecutive:
         r.numbers["withdrawn"] = float(move.success)
         self._wait(p.place_settle_time)
         self._check_robots(HandoffFailure.PLACE_FAILED, "place")
-        e_p, e_r = pose_error(self.world.object_pose(), self.X_WO_target, self.checks.rotations)
+        e_p, e_r = pose_error(
+            self.world.object_pose(), self.X_WO_target, self.checks.rotations, self.checks.round
+        )
         r.numbers["position_error"] = e_p
         r.numbers["rotation_error"] = e_r
         if e_p > p.position_tolerance or e_r > p.rotation_tolerance:

@@ -5,7 +5,7 @@ object: xy and orientation kept, the lowest vertex on the table top.
 
 A cube turned by 90 deg about any face normal is the same cube at the same place: the
 final pose of a handoff is reached when the object is there up to such a rotation (its
-`object_symmetry.symmetries`).
+`object_symmetry.symmetries`); a ball at any rotation (`object_symmetry.is_round`).
 """
 
 from __future__ import annotations
@@ -47,12 +47,19 @@ def equivalent_poses(X_WO: np.ndarray, rotations: list[np.ndarray]) -> list[np.n
 
 
 def pose_error(
-    X_A: np.ndarray, X_B: np.ndarray, rotations: list[np.ndarray] | None = None
+    X_A: np.ndarray,
+    X_B: np.ndarray,
+    rotations: list[np.ndarray] | None = None,
+    any_rotation: bool = False,
 ) -> tuple[float, float]:
-    """(|p_A - p_B| [m], smallest angle of R_A^T R_B S over the symmetries S [rad])."""
+    """(|p_A - p_B| [m], smallest angle of R_A^T R_B S over the symmetries S [rad]); the
+    angle is 0 with `any_rotation` (a round object, `object_symmetry.is_round`)."""
+    e_p = float(np.linalg.norm(X_A[:3, 3] - X_B[:3, 3]))
+    if any_rotation:
+        return e_p, 0.0
     R = np.asarray(X_A, dtype=float)[:3, :3].T @ np.asarray(X_B, dtype=float)[:3, :3]
     angles = [
         float(np.arccos(np.clip((np.trace(R @ S) - 1.0) / 2.0, -1.0, 1.0)))
         for S in (rotations or [np.eye(3)])
     ]
-    return float(np.linalg.norm(X_A[:3, 3] - X_B[:3, 3])), min(angles)
+    return e_p, min(angles)
