@@ -81,6 +81,20 @@ class GripperModel(GripperDescription):
         a, b = self.opposition_pairs[:, 0], self.opposition_pairs[:, 1]
         return float(np.linalg.norm(p[a] - p[b], axis=1).max())
 
+    def curled(self, q: np.ndarray, angle: float) -> np.ndarray:
+        """The posture q (nj,) with every under-actuated finger's distal joint `angle`
+        [rad] further towards its closing direction, within its limits; other joints as
+        they are. Where such a finger ends when the object it holds gives way: its
+        proximal phalanx stays blocked and the distal one closes on (`Underactuation`)."""
+        out = np.array(q, dtype=float)
+        ua = self.underactuation
+        for f, d in enumerate(ua.distal):
+            if d >= 0 and ua.adaptive[f]:
+                out[d] = np.clip(
+                    out[d] + ua.direction[f] * angle, self.joint_lower[d], self.joint_upper[d]
+                )
+        return out
+
     def more_open(self, q_a: np.ndarray, q_b: np.ndarray) -> np.ndarray:
         """Per finger joint, the more open of two postures [rad or m].
 

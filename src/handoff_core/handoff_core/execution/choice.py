@@ -17,7 +17,8 @@ whether a candidate can also do what comes after it:
   `round_targets`) the receiver can let the object go without its opening hand touching
   the table (None: the fingers are under the object, it cannot be set down);
 - `sweep_conflict`: a hand's fingers sweeping from one posture to another (the
-  receiver's closing, the hander's opening) against the other arm and hand, and
+  receiver's closing, the hander's opening) against the other arm and hand,
+  `curl_conflict`: the receiver's fingers closing on once the hander lets go, and
   `retreat_conflict`: the hander's straight retreat against the receiver holding the
   object; together with the planner's approach check they are §3.3.2's condition: "no
   collision between them occur either in the grasping state, the approaching of the
@@ -259,6 +260,27 @@ class GraspChecks:
             if hits:
                 return ", ".join(hits[:4])
         return ""
+
+    def curl_conflict(
+        self, q_closed: np.ndarray, q_hander: np.ndarray, positions: dict[str, np.ndarray]
+    ) -> str:
+        """Where the receiver's fingers, closed at q_closed and closing on by
+        `release_curl` once the hander lets go (`GripperModel.curled`), first come within
+        `sweep_padding` of the hander's hand opened to q_hander or its arm; "" when they
+        never do, or when `release_curl` is 0.
+
+        The object sinks into the receiver's grip as the hander opens, and an
+        under-actuated finger whose distal pad it leaves closes further: in the
+        evaluation's sphere trials the receiver's index distal joint closed 0.65 rad
+        after the hander's release and touched the hander's thumb.
+        """
+        angle = self.params.release_curl
+        if angle <= 0:
+            return ""
+        q_curled = self.hands.grippers[self.receiver].curled(q_closed, angle)
+        return self.sweep_conflict(
+            self.receiver, q_closed, q_curled, {self.hander: HandState(q_hander)}, positions
+        )
 
     def retreat_conflict(
         self,

@@ -39,12 +39,14 @@ by contact forces and friction only, and it is never teleported after the start.
    (`choice.GraspChecks.receiver_order`), each through `plan_to_pose` (OMPL to the
    pre-grasp with the hander arm, its closed gripper and the held object as obstacles,
    straight approach along the palm axis in the pre-shape posture); a grasp whose
-   closing sweep would touch the hander's hand, or whose hand the hander's opening or
-   retreat would touch, is skipped (§3.3.2). The receiver pre-shapes, approaches and
-   closes until its fingers stall. The phase records how far the chosen grasp's pad
-   contacts lie from an edge of the object's surface (`receiver_rim_margin` [m],
-   `contact_margin.rim_margin`): a pad within millimetres of an edge slides off it as
-   the object moves in the hander's hand while the receiver closes.
+   closing sweep would touch the hander's hand, whose hand the hander's opening or
+   retreat would touch, or whose fingers closing on by `release_curl` once the hander
+   lets go would touch the hander's opened hand, is skipped (§3.3.2). The receiver
+   pre-shapes, approaches and closes until its fingers stall. The phase records how far
+   the chosen grasp's pad contacts lie from an edge of the object's surface
+   (`receiver_rim_margin` [m], `contact_margin.rim_margin`): a pad within millimetres
+   of an edge slides off it as the object moves in the hander's hand while the
+   receiver closes.
 4. Release and retreat: the hander opens towards its pre-shape until it lets go,
    retreats `retreat_distance` along its palm's -z axis (checked against the receiver
    arm and the object), then returns home with the receiver, its hand and the object it
@@ -792,17 +794,26 @@ class HandoffExecutive:
                 HANDER, hander.q_fingers, q_release, {RECEIVER: closed}, positions
             )
             retreat = self.checks.retreat_conflict(q_release, closed, positions, state.X_WO)
+            curl = (
+                ""
+                if closing or opening or retreat
+                else self.checks.curl_conflict(g.q_fingers, q_release, positions)
+            )
             if closing:
                 code = HandoffFailure.RECEIVER_APPROACH_COLLISION
                 res = MotionResult(
                     False, RejectionCode.COLLISION_WITH_HANDER, f"closing collides: {closing}"
                 )
-            elif opening or retreat:
+            elif opening or retreat or curl:
                 code = HandoffFailure.HANDER_RETREAT_COLLISION
-                what = f"opening collides: {opening}" if opening else f"retreat: {retreat}"
-                res = MotionResult(
-                    False, RejectionCode.COLLISION_WITH_HANDER, f"the hander's {what}"
+                what = (
+                    f"the hander's opening collides: {opening}"
+                    if opening
+                    else f"the hander's retreat: {retreat}"
+                    if retreat
+                    else f"the receiver's fingers closing on at the release collide: {curl}"
                 )
+                res = MotionResult(False, RejectionCode.COLLISION_WITH_HANDER, what)
         elif res.code in COLLISION_REASONS and p.receiver_avoids_hander:
             # the hander in the way? the same request with the hander out of the scene
             blind = self._plan(

@@ -50,7 +50,10 @@ class ExecutionParams:
     carry_velocity_scale / carry_acceleration_scale (fractions of the joint limits for
     every motion with the object in a hand: friction alone holds it, so it is moved
     gently), sweep_samples / sweep_padding (finger postures checked along a closing or
-    opening sweep, and the distance they keep from the other arm),
+    opening sweep, and the distance they keep from the other arm), release_curl [rad]
+    (how far the receiver's under-actuated distal joints are taken to close beyond their
+    planned posture once the hander lets go, `choice.GraspChecks.curl_conflict`; 0: not
+    checked),
     motion (every other motion setting).
 
     Checks: min_lift_fraction (of lift_height the object must rise), position_tolerance /
@@ -96,6 +99,7 @@ class ExecutionParams:
     carry_acceleration_scale: float = 0.25
     sweep_samples: int = SWEEP_SAMPLES
     sweep_padding: float = SWEEP_CLEARANCE
+    release_curl: float = 0.5
     min_lift_fraction: float = 0.5
     position_tolerance: float = 0.02
     rotation_tolerance: float = math.radians(15.0)
@@ -125,6 +129,7 @@ class ExecutionParams:
             "release_height",
             "release_clearance",
             "sweep_padding",
+            "release_curl",
             "settle_time",
             "free_time",
             "hold_time",
