@@ -258,7 +258,9 @@ class ReceiverParams(SearchParams):
       `sweep_padding`, SWEEP_CLEARANCE, which it would refuse at the handoff; 0, the
       default: only penetration counts). Measured in the evaluation at 5 mm in both, the
       success did not change (23 of the same 48 trials) and the sphere's failures moved
-      from the receiver's closing to the hander's release, so it is off by default.
+      from the receiver's closing to the hander's release, so it is off by default;
+      re-measured with the round-object release and the executive's curl check, the
+      sphere's 18 thesis trials gave 4 against 8.
     - `hold_weight`: when the planner knows the orientations the object is held in
       (`ReceiverPlanner.R_WOs`: the scene's handoff and final poses), a closed receiving
       grasp must hold the object's weight in each of them with at most the gripper's
