@@ -15,41 +15,25 @@ import numpy as np
 import pytest
 
 from handoff_core.execution import ExecutionParams
-from handoff_core.execution.attached import HandModels, HandState
-from handoff_core.execution.choice import GraspChecks
-from handoff_core.execution.final_pose import final_pose_on_table
+from handoff_core.execution.attached import HandState
 from handoff_core.gripper import load_gripper
-from handoff_core.motion import MotionPlanner
-from handoff_core.objects import load_object
 from handoff_core.paths import config_path
-from handoff_core.scene import load_scene
 
 POSITIONS = {
     "hander": np.array([-2.660129, 3.547244, 2.106600, -1.492795, 2.304555, -2.193925]),
     "receiver": np.array([0.176744, 2.207492, 4.515268, -0.003830, 2.252566, -0.314707]),
 }
-Q_PRE = np.array(
-    [0.717672, 0.358836, 0.717672, 0.358836, 0.431996, 0.215998]
-)  # the receiver's pre-shape
-Q_CLOSED = np.array(
-    [0.755152, 0.377576, 0.733883, 0.366941, 0.431996, 0.405236]
-)  # its planned closed posture
-Q_HANDER = np.array(
-    [0.210297, 0.967202, 0.885615, 0.463228, 0.714185, 0.643050]
-)  # the hander's fingers holding the ball
-Q_OPENED = np.array(
-    [0.210297, 0.337759, 0.675517, 0.337759, 0.540321, 0.270160]
-)  # opened to its pre-shape
+# the receiver's pre-shape and planned closed posture; the hander's fingers holding the
+# ball, and opened to its pre-shape
+Q_PRE = np.array([0.717672, 0.358836, 0.717672, 0.358836, 0.431996, 0.215998])
+Q_CLOSED = np.array([0.755152, 0.377576, 0.733883, 0.366941, 0.431996, 0.405236])
+Q_HANDER = np.array([0.210297, 0.967202, 0.885615, 0.463228, 0.714185, 0.643050])
+Q_OPENED = np.array([0.210297, 0.337759, 0.675517, 0.337759, 0.540321, 0.270160])
 
 
 @pytest.fixture(scope="module")
-def checks():
-    scene = load_scene()
-    ball = load_object("sphere")
-    X_WO_final = final_pose_on_table(scene, scene.X_WO_final, ball.vertices)
-    return GraspChecks(
-        HandModels(MotionPlanner.from_scene(scene)), ball, ExecutionParams(), X_WO_final
-    )
+def checks(scene_checks):
+    return scene_checks("sphere")
 
 
 def test_curled_closes_the_distal_joints_only():

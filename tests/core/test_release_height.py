@@ -8,26 +8,18 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from handoff_core.execution import ExecutionParams
-from handoff_core.execution.attached import HandModels, HandState
+from handoff_core.execution.attached import HandState
 from handoff_core.execution.choice import RELEASE_STEP, GraspChecks, Release
-from handoff_core.execution.final_pose import final_pose_on_table
 from handoff_core.finger_sweep import sweep_postures
-from handoff_core.motion import CheckMode, MotionPlanner
-from handoff_core.objects import load_object
-from handoff_core.scene import load_scene
+from handoff_core.motion import CheckMode
 from handoff_core.transforms import invert_pose, make_pose
 
 TOP = make_pose(np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, 0.0365 + 0.03])  # palm 3 cm above
 
 
 @pytest.fixture(scope="module")
-def checks():
-    scene = load_scene()
-    cube = load_object("cube")
-    X_WO_final = final_pose_on_table(scene, scene.X_WO_final, cube.vertices)
-    hands = HandModels(MotionPlanner.from_scene(scene))
-    return GraspChecks(hands, cube, ExecutionParams(), X_WO_final)
+def checks(scene_checks):
+    return scene_checks("cube")
 
 
 def _counting(checks: GraspChecks, monkeypatch) -> list[int]:

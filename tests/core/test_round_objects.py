@@ -9,11 +9,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from handoff_core.execution import ExecutionParams
-from handoff_core.execution.attached import HandModels
-from handoff_core.execution.choice import GraspChecks
-from handoff_core.execution.final_pose import final_pose_on_table, pose_error
-from handoff_core.motion import MotionPlanner
+from handoff_core.execution.final_pose import pose_error
 from handoff_core.object_symmetry import (
     is_round,
     rotation_taking,
@@ -22,7 +18,6 @@ from handoff_core.object_symmetry import (
 )
 from handoff_core.objects import load_object, object_from_mesh
 from handoff_core.place_clearance import place_planes, placeable
-from handoff_core.scene import load_scene
 from handoff_core.transforms import make_pose, rotvec_to_matrix
 
 R_SPHERE = 0.038
@@ -112,12 +107,8 @@ def test_a_ball_may_rest_on_any_point():
 
 
 @pytest.fixture(scope="module")
-def ball_checks():
-    scene = load_scene()
-    ball = load_object("sphere")
-    X_WO_final = final_pose_on_table(scene, scene.X_WO_final, ball.vertices)
-    hands = HandModels(MotionPlanner.from_scene(scene))
-    return GraspChecks(hands, ball, ExecutionParams(), X_WO_final)
+def ball_checks(scene_checks):
+    return scene_checks("sphere")
 
 
 def _side_grasp() -> np.ndarray:
