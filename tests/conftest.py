@@ -1,4 +1,5 @@
-"""Shared test fixtures: an isolated ROS domain and node processes started like `ros2 run`."""
+"""Shared test fixtures: an isolated ROS domain and node processes started like `ros2 run`;
+the executive's grasp checks for an object in the default scene."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import random
 import signal
 import subprocess
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -141,3 +142,27 @@ def call(node, client, request, timeout: float):
     if not future.done():
         pytest.fail(f"{client.srv_name}: no answer within {timeout} s")
     return future.result()
+
+
+@pytest.fixture(scope="session")
+def scene_checks() -> Callable:
+    """A builder of the executive's `GraspChecks` for a named object in the default scene,
+    the target its final pose set on the table (`HandoffExecutive` builds them so)."""
+    # imported here: the node tests import this module and need none of the core
+    from handoff_core.execution import ExecutionParams
+    from handoff_core.execution.attached import HandModels
+    from handoff_core.execution.choice import GraspChecks
+    from handoff_core.execution.final_pose import final_pose_on_table
+    from handoff_core.motion import MotionPlanner
+    from handoff_core.objects import load_object
+    from handoff_core.scene import load_scene
+
+    def build(name: str) -> GraspChecks:
+        scene = load_scene()
+        obj = load_object(name)
+        X_WO_final = final_pose_on_table(scene, scene.X_WO_final, obj.vertices)
+        return GraspChecks(
+            HandModels(MotionPlanner.from_scene(scene)), obj, ExecutionParams(), X_WO_final
+        )
+
+    return build
