@@ -16,6 +16,7 @@
     ik_check_interval: 500        # §3.2.2
     gws_mu: 0.5                   # Coulomb friction of the GWS cones
     gws_cone_edges: 8
+    max_tip_fingers: 64           # refuse grasps with more fingers touching by their tips alone (64: off)
     hold_weight: true             # refuse grasps the grip force cannot lift the object with
     physics_trial: false          # try each grasp in PyBullet (hand alone, lift) before accepting it
     object_density: 500.0         # kg/m^3, for the object's weight

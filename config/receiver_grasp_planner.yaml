@@ -19,6 +19,7 @@
     gws_cone_edges: 8
     min_rim_margin: 0.0        # [m]; e.g. 0.005: refuse receivers with a pad on an edge
     sweep_clearance: 0.0       # [m] refuse receivers whose closing (or the hander's opening) comes nearer the other hand; 0: off
+    max_tip_fingers: 64        # refuse receivers with more fingers touching by their tips alone (64: off)
     place_clear: true          # refuse receivers whose hand is under the object where it is set down
     hold_weight: true          # refuse receivers the grip force cannot hold the object with
     object_density: 500.0      # kg/m^3, for the object's weight

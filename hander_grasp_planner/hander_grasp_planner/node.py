@@ -54,6 +54,7 @@ SEARCH = (
     "ik_check_interval",
     "gws_mu",
     "gws_cone_edges",
+    "max_tip_fingers",
 )
 """Core tunables declared as parameters (n_iterations as n_hander, k as k_hander)."""
 WEIGHTS = ("k_d", "k_a", "k_c", "k_o")

@@ -12,6 +12,7 @@ uint8 NO_CANDIDATE=5            # the search found no collision-free state at al
 uint8 CANNOT_HOLD_WEIGHT=6      # the grip force cannot hold the object's weight (lift)
 uint8 CANNOT_PLACE=7            # the receiving hand is under the object where it is set down
 uint8 DROPS_IN_SIMULATION=8     # the hand alone, closed on the object in PyBullet, drops it
+uint8 TIP_GRIP=9                # under-actuated fingers touching with their tips alone (tip_grip)
 # motion planning (arm_motion_planner)
 uint8 GOAL_COLLISION=10         # every IK solution of the goal collides
 uint8 START_COLLISION=11        # the start configuration collides

@@ -150,6 +150,9 @@ SEARCH_DESCRIPTIONS = {
     "sweep_clearance": "Receiving grasps whose fingers, closing from their pre-shape, or "
     "the hander's, opening to let go, come nearer than this to the other gripper are "
     "refused [m] (COLLISION_WITH_HANDER; handoff_core.finger_sweep); 0: only penetration.",
+    "max_tip_fingers": "Closed grasps in which more under-actuated fingers than this touch "
+    "the object with their tips alone (no contact on the proximal phalanx) are refused "
+    "(TIP_GRIP; handoff_core.tip_grip); the finger count or more: none.",
 }
 """Description of each core search tunable a node declares ({n}, {k}: the role's symbols)."""
 ROLE_SYMBOLS = {"hander": ("n_h", "K_h"), "receiver": ("n_r", "K_r")}

@@ -54,6 +54,7 @@ SEARCH = (
     "gws_cone_edges",
     "min_rim_margin",
     "sweep_clearance",
+    "max_tip_fingers",
 )
 """Core tunables declared as parameters (n_iterations as n_receiver, k as k_receiver)."""
 WEIGHTS = ("k_d", "k_a", "k_c", "k_o", "k_dg", "k_ag")

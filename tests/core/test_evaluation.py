@@ -285,6 +285,11 @@ def test_method_parameters_and_validation() -> None:
     assert (h.weights.k_c, h.weights.k_o, h.rank_by) == (0.0, 0.0, "q_h")
     assert h.weights.k_d == HanderParams().weights.k_d  # c_d, c_a kept
     assert (h.hold_weight, method("no-weight-hold").hander_params().hold_weight) == (False, False)
+    tips = method("tip-grip")
+    assert (tips.hander_params().max_tip_fingers, tips.receiver_params().max_tip_fingers) == (
+        1,
+        ReceiverParams().max_tip_fingers,
+    )
     r = base.receiver_params(n_iterations=100, k=2)
     assert (r.weights.k_dg, r.weights.k_ag, r.hull_penalized, r.avoid_hander) == (
         0.0,

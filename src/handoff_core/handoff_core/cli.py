@@ -86,6 +86,12 @@ def _add_plan_arguments(parser: argparse.ArgumentParser) -> None:
         "n_receiver": (receiver.n_iterations, "n_r (with --pairs)"),
         "k_receiver": (receiver.k, "K_r (with --pairs)"),
         "workers": (min(2, os.cpu_count() or 1), "receiver processes (with --pairs)"),
+        "max_tip_fingers": (
+            hander.max_tip_fingers,
+            "refuse closed grasps (the hander's, and with --pairs the receiver's) in which more "
+            "under-actuated fingers than this touch the object with their tips alone "
+            f"(TIP_GRIP; {hander.max_tip_fingers}: off)",
+        ),
     }
     for dest, (default, text) in integers.items():
         parser.add_argument(f"--{dest.replace('_', '-')}", type=int, default=default, help=text)
@@ -130,9 +136,15 @@ HANDER_OPTIONS = {
     "k": "k_hander",
     "n_chains": "n_chains",
     "seed": "seed",
+    "max_tip_fingers": "max_tip_fingers",
 }
 """HanderParams field -> `handoff plan` option (dest) that sets it."""
-RECEIVER_OPTIONS = {"n_iterations": "n_receiver", "k": "k_receiver", "seed": "seed"}
+RECEIVER_OPTIONS = {
+    "n_iterations": "n_receiver",
+    "k": "k_receiver",
+    "seed": "seed",
+    "max_tip_fingers": "max_tip_fingers",
+}
 """ReceiverParams field -> `handoff plan` option (dest) that sets it."""
 WEIGHT_OPTIONS = ("k_d", "k_a", "k_c", "k_o")
 """The eq 3.1 weights the CLI sets (same names as HeuristicWeights)."""

@@ -35,18 +35,25 @@ METHOD_NAMES = (
     "no-hull-penalty",
     "no-pair-heuristics",
     "no-weight-hold",
+    "tip-grip",
     "physics-trial",
 )
 """The keys of `handoff_core.evaluation.methods.METHODS`, in its order."""
 
 HANDER = SimpleNamespace(
-    n_iterations=70_000, k=6, n_chains=32, seed=0, handoff_ik=True, physics_trial=False
+    n_iterations=70_000,
+    k=6,
+    n_chains=32,
+    seed=0,
+    handoff_ik=True,
+    physics_trial=False,
+    max_tip_fingers=64,
 )
 """Defaults of `handoff_core.params.HanderParams` (n_h, K_h, chains, seed, IK at the
-handoff pose, the grasp trial in the simulator)."""
+handoff pose, the grasp trial in the simulator, the tip-grip check off)."""
 
-RECEIVER = SimpleNamespace(n_iterations=70_000, k=6)
-"""Defaults of `handoff_core.params.ReceiverParams` (n_r, K_r)."""
+RECEIVER = SimpleNamespace(n_iterations=70_000, k=6, max_tip_fingers=64)
+"""Defaults of `handoff_core.params.ReceiverParams` (n_r, K_r, the tip-grip check off)."""
 
 WEIGHTS = SimpleNamespace(k_d=100.0, k_a=1.0, k_c=15.0, k_o=1.0)
 """Defaults of `handoff_core.heuristics.HeuristicWeights`, the eq 3.1 weights the CLI

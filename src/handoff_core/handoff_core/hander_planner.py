@@ -57,6 +57,7 @@ from handoff_core.params import HanderParams
 from handoff_core.progress import ProgressFn
 from handoff_core.results import GraspResult, HandoffPlan, RankedGrasp, RejectionCode
 from handoff_core.scene import Scene, Table
+from handoff_core.tip_grip import TipGripCheck
 from handoff_core.transforms import invert_pose
 from handoff_core.weight_load import object_weight, weight_loads
 
@@ -204,6 +205,7 @@ class HanderPlanner:
         timing["annealing"] = timing["closing_and_gws"] = 0.0
         tally: dict[str, float] = {}
         trial = self._physics_trial(obj, X_BO, params, tally)
+        tip_check = TipGripCheck(self.gripper, params.max_tip_fingers)
 
         def search(run_params: HanderParams) -> AnnealResult:
             t = time.perf_counter()
@@ -260,7 +262,9 @@ class HanderPlanner:
                 n_handoff["rejected"] += 1
                 return Rejection(RejectionCode.NO_IK, HANDOFF_IK_REASON)
 
-            checks = [self._penetration_check, ik_check] + ([presentable] if handoff_ik else [])
+            tips = [tip_check] if tip_check.active else []
+            checks = [self._penetration_check, *tips, ik_check]
+            checks += [presentable] if handoff_ik else []
             t = time.perf_counter()
             scored = close_and_score(
                 self.closer,
@@ -324,6 +328,7 @@ class HanderPlanner:
                 "handoff_ik_rejected": n_handoff["rejected"],
                 "physics_trials": int(tally.get("physics_trials", 0)),
                 "physics_dropped": int(tally.get("physics_dropped", 0)),
+                "tip_grip_rejected": tip_check.rejected,
             },
             shortfall=outcome.shortfall,
         )

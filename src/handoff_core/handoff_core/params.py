@@ -37,6 +37,13 @@ the hander opens (`ExecutionParams.sweep_padding`; `ReceiverParams.sweep_clearan
 the same check in the receiver planner). 5 mm: at 1 cm the executive refused every
 receiver of the sphere (0 of 18 handoffs; 3 of 18 at 5 mm and at 3 mm), and the
 physics still judges whether the arms touch."""
+TIP_FINGERS_ANY = 64
+"""`max_tip_fingers` (`HanderParams`, `ReceiverParams`) that allows every finger of any
+gripper: the tip-grip check (`tip_grip`) off, the default. Measured on the evaluation's
+thesis trials with the hander at 1, the hander phase succeeded in 84 of 108 against 78
+(HANDER_GRASP_FAILED 11 -> 6) but the handoff in 42 against 45: the receivers dropped
+the grasps that replaced the refused ones (OBJECT_DROPPED 5 -> 13); with the receiver at
+1 as well, 16 against 17 of the first 49 trials."""
 SWEEP_SAMPLES = 7
 """Finger postures checked along a closing or opening sweep, both ends included."""
 
@@ -70,6 +77,7 @@ RANGES: dict[str, Range] = {
     "handoff_retreat": Range(0.0, 0.5),  # [m], the hander's retreat at the handoff pose
     "sweep_clearance": Range(0.0, 0.05),  # [m]
     "min_rim_margin": Range(0.0, 0.01),  # [m], up to the largest disc measured (contact_margin)
+    "max_tip_fingers": Range(0, TIP_FINGERS_ANY),  # under-actuated fingers touching by tips alone
 }
 """Inclusive range of every numeric tunable (core names)."""
 
@@ -204,6 +212,7 @@ class HanderParams(SearchParams):
     hold_weight: bool = True
     object_density: float = OBJECT_DENSITY
     physics_trial: bool = False
+    max_tip_fingers: int = TIP_FINGERS_ANY
 
     def validate(self) -> None:
         """`SearchParams.validate`, `rank_by` one of `RANK_KEYS`, the switches booleans."""
@@ -267,6 +276,8 @@ class ReceiverParams(SearchParams):
       `grip_force` of total normal force (CANNOT_HOLD_WEIGHT; `weight_load`, the object
       filled at `object_density` [kg/m^3]): the receiver carries it alone once the hander
       lets go. False: not checked (the baseline).
+    - `max_tip_fingers`: as `HanderParams.max_tip_fingers`, for the receiving grasps
+      (TIP_GRIP), checked with the rim margin before the GWS.
     """
 
     pool: int = 24
@@ -283,6 +294,7 @@ class ReceiverParams(SearchParams):
     sweep_clearance: float = 0.0
     hold_weight: bool = True
     object_density: float = OBJECT_DENSITY
+    max_tip_fingers: int = TIP_FINGERS_ANY
 
     def validate(self) -> None:
         """`SearchParams.validate`, and the switches booleans."""

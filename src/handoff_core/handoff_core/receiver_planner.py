@@ -89,6 +89,7 @@ from handoff_core.results import (
     RejectionCode,
 )
 from handoff_core.scene import Scene
+from handoff_core.tip_grip import TipGripCheck
 from handoff_core.transforms import invert_pose, transform_points
 from handoff_core.weight_load import object_weight, weight_loads
 
@@ -421,7 +422,8 @@ class ReceiverPlanner:
             )
         t_close = time.perf_counter()
         rim = RimMarginCheck(obj, self.gripper, params.min_rim_margin)
-        scored = self.close_and_score(obj, hander, space, result, params, ik, rim)
+        tips = TipGripCheck(self.gripper, params.max_tip_fingers)
+        scored = self.close_and_score(obj, hander, space, result, params, ik, rim, tips)
         timing["closing_and_gws"] = time.perf_counter() - t_close
 
         t_hull = time.perf_counter()
@@ -447,6 +449,7 @@ class ReceiverPlanner:
                 "ik_checks": int(result.n_checks),
                 "avoid_list": int(result.avoid_list.shape[0]),
                 "rim_margin_rejected": rim.rejected,
+                "tip_grip_rejected": tips.rejected,
             },
         )
 
@@ -474,6 +477,7 @@ class ReceiverPlanner:
         params: ReceiverParams,
         ik: ReceiverIK | None = None,
         rim: RimMarginCheck | None = None,
+        tips: TipGripCheck | None = None,
     ) -> ScoredGrasps:
         """Close, score and check pre-grasps (states of `space`, costs) until K_r are accepted.
 
@@ -484,10 +488,15 @@ class ReceiverPlanner:
         arm's joints at its (backed-out) palm pose (the annealer's solution when it did not
         move, memoized); one without any is rejected, NO_IK. `rim`: the rim-margin check,
         last before the GWS (default: from `params.min_rim_margin`; none when it is 0).
+        `tips`: the tip-grip check (`tip_grip`), first (default: from
+        `params.max_tip_fingers`; none when it allows every finger).
         """
         if rim is None:
             rim = RimMarginCheck(obj, self.gripper, params.min_rim_margin)
         rim_checks = [rim] if rim.min_margin > 0.0 else []
+        if tips is None:
+            tips = TipGripCheck(self.gripper, params.max_tip_fingers)
+        tip_checks = [tips] if tips.active else []
         reach: dict = {}
         ik_checks: list = []
         if ik is not None:
@@ -544,7 +553,7 @@ class ReceiverPlanner:
                 space,
                 params.k,
                 params.gws,
-                checks=[*ik_checks, *place_checks, *rim_checks],
+                checks=[*tip_checks, *ik_checks, *place_checks, *rim_checks],
                 held=held,
                 **reach,
             )
@@ -557,7 +566,14 @@ class ReceiverPlanner:
             params.k,
             params.gws,
             body=ObjectWithObstacle(obj, hander),
-            checks=[*ik_checks, *place_checks, clear_of_hander, *sweep_checks, *rim_checks],
+            checks=[
+                *tip_checks,
+                *ik_checks,
+                *place_checks,
+                clear_of_hander,
+                *sweep_checks,
+                *rim_checks,
+            ],
             held=held,
             **reach,
         )

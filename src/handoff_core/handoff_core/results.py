@@ -37,6 +37,7 @@ class RejectionCode(enum.IntEnum):
     CANNOT_HOLD_WEIGHT = 6
     CANNOT_PLACE = 7
     DROPS_IN_SIMULATION = 8
+    TIP_GRIP = 9
     # motion planning
     GOAL_COLLISION = 10
     START_COLLISION = 11

@@ -11,7 +11,8 @@
   grasp it cannot present.
 - Ablations of the thesis: `no-receiver-ranking` (hander ranked by q_h, not Q_p),
   `no-hull-penalty` (no H_q / H of §3.3.2), `no-pair-heuristics` (k_dg = k_ag = 0,
-  eq 3.6).
+  eq 3.6); variants: `tip-grip` (the hander's grasps with more than one under-actuated
+  finger touching by its tip alone refused, `tip_grip`).
 
 A `Method` holds overrides of `HanderParams` and `ReceiverParams` fields; the
 receiver overrides apply both to the plan and to the executive's receiver searches on
@@ -95,6 +96,12 @@ METHODS: dict[str, Method] = {
             "hold_weight False): the thesis' GWS re-rank alone",
             hander={"hold_weight": False},
             receiver={"hold_weight": False},
+        ),
+        Method(
+            "tip-grip",
+            "Algorithm 1 with the hander's grasps in which more than one under-actuated "
+            "finger touches with its tip alone refused (HanderParams.max_tip_fingers 1)",
+            hander={"max_tip_fingers": 1},
         ),
         Method(
             "physics-trial",
