@@ -103,7 +103,7 @@ from handoff_core.execution.receiver_port import (
 )
 from handoff_core.execution.records import HandoffResult, PhaseRecord
 from handoff_core.hander_planner import HanderPlanner
-from handoff_core.motion.pipeline import MotionPlanner
+from handoff_core.motion.pipeline import TRANSIT, MotionPlanner
 from handoff_core.motion.types import MotionResult, WorldState
 from handoff_core.objects import GraspObject, load_object
 from handoff_core.params import HanderParams, ReceiverParams
@@ -133,6 +133,12 @@ COLLISION_REASONS = frozenset(
 ProgressFn = Callable[[str, str], None]
 """(phase, text): a line of progress."""
 
+
+REAIM_LEVER = 0.05
+"""m: the lever that turns the receiver's palm target turn [rad] into a length for
+`ExecutionParams.reaim_tolerance` (a pad 5 cm from the palm axis)."""
+REAIM_ROUNDS = 3
+"""At most this many new motions re-aim the receiver at the creeping object."""
 
 LIFT_STEP = 0.01
 """How much lower [m] each further lift is tried when the full `lift_height` has no motion."""
@@ -725,7 +731,7 @@ class HandoffExecutive:
         r.numbers["receiver_rim_margin"] = self._rim_margin(pair)
         self.pre_shape[RECEIVER] = q_pre
         self._gripper(RECEIVER, q_pre)
-        self._execute(RECEIVER, res.trajectory, "approach")
+        self._approach_receiver(pair.receiver.X_OG, q_pre, res.trajectory, X_BO)
         self._check_robots(HandoffFailure.RECEIVER_APPROACH_COLLISION, "receiver's approach")
         self._gripper(RECEIVER)
         self._wait(p.hold_time)
@@ -740,6 +746,51 @@ class HandoffExecutive:
             f"receiver grasp {i} (q_r {pair.pair_quality:.3f}) closed on "
             f"{len(self._contacts(RECEIVER))} links",
         )
+
+    def _approach_receiver(
+        self, X_OG: np.ndarray, q_pre: np.ndarray, trajectory, X_BO: np.ndarray
+    ) -> None:
+        """Move the receiver to its grasp X_OG (in O) along `trajectory`, planned for the
+        object at X_BO (its base frame), re-aimed at the object where it is each time the
+        receiver reaches a pre-grasp.
+
+        The object creeps in the hander's under-actuated fingers while the receiver
+        moves (traced on the large cylinder: 16 mm and 3 deg during one transit; the
+        receiver's thumb, arriving where its pad was planned to rest, pushed the object
+        5 cm along the hander's fingers and the receiver closed on nothing). When the
+        grasp's palm target has moved by more than `reaim_tolerance` [m] (or turned by
+        more than reaim_tolerance / REAIM_LEVER rad) since the motion was planned, the
+        receiver moves to the pre-grasp and approach of X_BO_now X_OG instead (a new
+        motion from where it is, both hands as they are), up to REAIM_ROUNDS times; the
+        last planned approach runs when the object has stopped moving, when a new motion
+        fails, or when the trajectory has no approach segment.
+        """
+        p, numbers = self.params, self.record.numbers
+        if not math.isfinite(p.reaim_tolerance) or trajectory.segment_time("approach") is None:
+            self._execute(RECEIVER, trajectory, "approach")
+            return
+        numbers["reaimed"] = 0.0
+        for round_ in range(REAIM_ROUNDS + 1):
+            self._execute(RECEIVER, trajectory.segment(TRANSIT), "transit")
+            X_BO_now = self._X_B(RECEIVER, self.world.object_pose())
+            shift, turn = displacement_in_palm(X_BO @ X_OG, X_BO_now @ X_OG)
+            numbers.update(reaim_shift=shift, reaim_turn=turn)
+            if round_ == REAIM_ROUNDS or max(shift, turn * REAIM_LEVER) <= p.reaim_tolerance:
+                break
+            hands = {RECEIVER: HandState(q_pre), HANDER: self._hand(HANDER, held=False)}
+            move = self._plan(
+                RECEIVER,
+                "pose",
+                X_BO_now @ X_OG,
+                self._state(with_object=True),
+                hands=hands,
+                approach_distance=p.approach_distance,
+            )
+            if not move.success or move.trajectory.segment_time("approach") is None:
+                break
+            trajectory, X_BO = move.trajectory, X_BO_now
+            numbers["reaimed"] = float(round_ + 1)
+        self._execute(RECEIVER, trajectory.segment("approach"), "approach")
 
     def _try_receiver(
         self,

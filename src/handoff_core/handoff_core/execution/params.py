@@ -53,7 +53,15 @@ class ExecutionParams:
     opening sweep, and the distance they keep from the other arm), release_curl [rad]
     (how far the receiver's under-actuated distal joints are taken to close beyond their
     planned posture once the hander lets go, `choice.GraspChecks.curl_conflict`; 0: not
-    checked),
+    checked), reaim_tolerance [m] (the receiver stops at its pre-grasp, measures the
+    object again and, when its grasp's palm target has moved by more than this, or
+    turned by more than reaim_tolerance / 0.05 m rad, in the hander's hand since the
+    receiver's motion was planned, approaches the grasp where the object is now;
+    `executive.HandoffExecutive._approach_receiver`; 0: always, inf: never, the
+    default; 5 mm, the depth the approach check lets a finger sink into the object
+    (`MotionParams.finger_tolerance`), is the creep that leaves the checked approach
+    behind. In process only: a trajectory from the graph's motion planner carries no
+    segments, so it runs whole),
     motion (every other motion setting).
 
     Checks: min_lift_fraction (of lift_height the object must rise), position_tolerance /
@@ -100,6 +108,7 @@ class ExecutionParams:
     sweep_samples: int = SWEEP_SAMPLES
     sweep_padding: float = SWEEP_CLEARANCE
     release_curl: float = 0.5
+    reaim_tolerance: float = math.inf
     min_lift_fraction: float = 0.5
     position_tolerance: float = 0.02
     rotation_tolerance: float = math.radians(15.0)
@@ -130,6 +139,7 @@ class ExecutionParams:
             "release_clearance",
             "sweep_padding",
             "release_curl",
+            "reaim_tolerance",
             "settle_time",
             "free_time",
             "hold_time",
