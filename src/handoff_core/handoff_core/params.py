@@ -277,7 +277,7 @@ class ReceiverParams(SearchParams):
       filled at `object_density` [kg/m^3]): the receiver carries it alone once the hander
       lets go. False: not checked (the baseline).
     - `max_tip_fingers`: as `HanderParams.max_tip_fingers`, for the receiving grasps
-      (TIP_GRIP), checked with the rim margin before the GWS.
+      (TIP_GRIP), the first check of a closed candidate.
     """
 
     pool: int = 24
