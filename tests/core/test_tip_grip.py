@@ -36,6 +36,10 @@ def _grasp(gripper, *links: str) -> GraspResult:
     return GraspResult(gripper.name, np.eye(4), np.zeros(2), names, q, contacts=_contacts(*links))
 
 
+def _n_tips(gripper, grasp: GraspResult) -> int:
+    return len(tip_only_fingers(gripper, grasp.contacts))
+
+
 def test_the_kg3_fingers_proximal_phalanges_come_from_its_description(kg3):
     assert proximal_links(kg3) == {
         "thumb": "kg3_thumb_proximal",
@@ -106,14 +110,13 @@ def cylinder_plans(kg3):
 def test_no_hander_grasp_keeps_more_tip_fingers_than_allowed(kg3, cylinder_plans):
     _, plans = cylinder_plans
     off, on = plans[OFF], plans[1]
-    tips = lambda g: len(tip_only_fingers(kg3, g.contacts))  # noqa: E731
     # without the check fingertip pinches of the long cylinder are kept; with it, none
     assert off.stats["tip_grip_rejected"] == 0
-    assert any(tips(r.hander) > 1 for r in off.grasps)
-    assert on.grasps and all(tips(r.hander) <= 1 for r in on.grasps)
+    assert any(_n_tips(kg3, r.hander) > 1 for r in off.grasps)
+    assert on.grasps and all(_n_tips(kg3, r.hander) <= 1 for r in on.grasps)
     refused = [g for g in on.rejected if g.rejection_code is RejectionCode.TIP_GRIP]
     assert on.stats["tip_grip_rejected"] == len(refused) > 0
-    assert all(tips(g) > 1 for g in refused)
+    assert all(_n_tips(kg3, g) > 1 for g in refused)
     assert not any(g.rejection_code is RejectionCode.TIP_GRIP for g in off.rejected)
 
 
@@ -121,15 +124,14 @@ def test_no_receiver_keeps_more_tip_fingers_than_allowed(kg3, cylinder_plans):
     cylinder, plans = cylinder_plans
     hander = plans[OFF].grasps[0].hander
     receiver = ReceiverPlanner(kg3)
-    tips = lambda g: len(tip_only_fingers(kg3, g.contacts))  # noqa: E731
     budget = {"n_iterations": 3000, "k": 3, "pool": 12, "seed": 0}
     got = {
         m: receiver.evaluate(cylinder, hander, kg3, ReceiverParams(**budget, max_tip_fingers=m))
         for m in (0, OFF)
     }
     assert got[OFF].stats["tip_grip_rejected"] == 0
-    assert any(tips(p.receiver) > 0 for p in got[OFF].pairs)
-    assert all(tips(p.receiver) == 0 for p in got[0].pairs)
+    assert any(_n_tips(kg3, p.receiver) > 0 for p in got[OFF].pairs)
+    assert all(_n_tips(kg3, p.receiver) == 0 for p in got[0].pairs)
     refused = [g for g in got[0].rejected if g.rejection_code is RejectionCode.TIP_GRIP]
     assert got[0].stats["tip_grip_rejected"] == len(refused) > 0
 
