@@ -121,6 +121,84 @@ def test_compiled_collisions_skip_only_links_that_cannot_fail(scene_planner, gri
         np.testing.assert_array_equal(receivers["compiled"].collides(X_OG, q), verdict)
 
 
+def _ellipsoid():
+    """A 1,280-face mesh (the voxel field's query, `kernels.SHAPE_GRID`)."""
+    mesh = trimesh.creation.icosphere(subdivisions=3, radius=0.05)
+    mesh.vertices *= [1.0, 0.8, 0.6]
+    return object_from_mesh(mesh.vertices, mesh.faces, "ellipsoid")
+
+
+@pytest.mark.parametrize("name", ["cube", "large_cylinder", "sphere", "ellipsoid"])
+def test_a_ball_off_the_object_holds_no_point_inside_it(name):
+    """`ball_outside` skips a link only when no point of its samples' ball can be inside
+    the object by `_inside`'s own distance (the Lipschitz bound): balls of random centres
+    and radii around each kind of shape, each filled with points; both answers occur."""
+    from handoff_core import kernels
+
+    obj = _ellipsoid() if name == "ellipsoid" else load_object(name)
+    ks = obj.kernel_shape
+    kind, prm, table = int(ks.kind), np.asarray(ks.prm, float), np.asarray(ks.table, float)
+    rng = np.random.default_rng(3)
+    size = 2.0 * float(np.max(obj.half_extents))  # `_inside`'s bounding sphere and box
+    radius2 = size**2
+    center, half = np.zeros(3), np.full(3, size)
+    answers = []
+    for _ in range(400):
+        c = rng.uniform(-1.8, 1.8, 3) * obj.half_extents
+        reach = rng.uniform(0.002, 0.03)
+        margin = rng.choice([-0.002, 0.0, 0.001])
+        off = kernels.ball_outside(kind, prm, table, *c, reach, margin)
+        answers.append(off)
+        if not off:
+            continue
+        u = rng.normal(size=(200, 3))
+        u /= np.linalg.norm(u, axis=1)[:, None]
+        p = np.vstack([c + reach * rng.uniform(0, 1, (200, 1)) ** (1 / 3) * u, c + reach * u])
+        assert not any(
+            kernels._inside(*x, radius2, center, half, kind, prm, table, margin) for x in p
+        )
+    assert 0.1 < np.mean(answers) < 0.9
+
+
+def _without_culling(args: tuple) -> tuple:
+    """Collision test arguments (`kernels.collisions`, `pair_kernels.receiver_collisions`:
+    r_LB eighth) with every link's bounding sphere grown to 1 km: no link is skipped."""
+    return (*args[:7], np.full_like(args[7], 1e3), *args[8:])
+
+
+def test_link_culling_never_changes_a_verdict_on_a_mesh_or_a_sphere(scene_planner):
+    """The compiled tests skip links by the bounding spheres and by the voxel field's
+    and the sphere's distance (`ball_outside`); with no link skipped they give the same
+    verdicts, for the hander and for the receiver around a hander's hand. (On a mesh
+    the numpy reference queries the mesh exactly, so it may differ within a voxel.)"""
+    from handoff_core import kernels, pair_kernels
+
+    scene, planner = scene_planner
+    gripper = planner.gripper
+    rng = np.random.default_rng(5)
+    for obj in (_ellipsoid(), load_object("sphere")):
+        space, models = _models(scene, planner, obj)
+        fast = models["compiled"]
+        X_OG, _, q = fast.grasps(space.random(1500, rng))
+        X_OG[:, :3, 3] *= rng.uniform(0.8, 1.8, (len(X_OG), 1))
+        X_OG = np.ascontiguousarray(X_OG)
+        args = fast.fused_args()[2]
+        verdict = kernels.collisions(X_OG, q, *_without_culling(args))
+        assert 0.1 < verdict.mean() < 0.9
+        np.testing.assert_array_equal(kernels.collisions(X_OG, q, *args), verdict)
+        top = float(obj.half_extents[2]) + 0.02
+        X_OGh = make_pose(np.diag([1.0, -1.0, -1.0]), np.array([0.0, 0.0, top]))
+        hander = HanderObstacle(gripper, X_OGh, gripper.q_open)
+        receiver = _receiver_models(obj, gripper, space, hander)["compiled"]
+        X_OG, _, q = receiver.grasps(space.random(1500, rng))
+        X_OG[:, :3, 3] *= rng.uniform(0.8, 1.8, (len(X_OG), 1))
+        X_OG = np.ascontiguousarray(X_OG)
+        args = receiver.fused_args()[2]
+        verdict = pair_kernels.receiver_collisions(X_OG, q, *_without_culling(args))
+        assert 0.1 < verdict.mean() < 0.9
+        np.testing.assert_array_equal(pair_kernels.receiver_collisions(X_OG, q, *args), verdict)
+
+
 def test_compiled_costs_without_the_optional_terms(scene_planner):
     scene, planner = scene_planner
     obj = load_object("small_cylinder")

@@ -514,6 +514,22 @@ def _inside(x, y, z, r2, center, half, kind, prm, table, margin):
     return closest(kind, prm, table, x, y, z)[6] < -margin
 
 
+LIPSCHITZ_GRID = 2.0
+"""A bound of the voxel field's Lipschitz constant (`_grid`): its nodes hold the exact,
+1-Lipschitz signed distance, so each partial derivative of the trilinear interpolation
+is at most 1 (sqrt(3) in all); clamping to the grid and adding the distance to it keeps
+it within 2."""
+
+
+@njit(cache=True)
+def ball_outside(kind, prm, table, cx, cy, cz, reach, margin):
+    """Whether no point within `reach` [m] of (cx, cy, cz) in O lies deeper than
+    `margin` inside the object by `_inside`'s signed distance d: d(p) >= d(c) - L |p - c|
+    with L = 1 for the primitives' exact distance and `LIPSCHITZ_GRID` for the grid's."""
+    lipschitz = LIPSCHITZ_GRID if kind == SHAPE_GRID else 1.0
+    return closest(kind, prm, table, cx, cy, cz)[6] >= lipschitz * reach - margin
+
+
 @njit(cache=True)
 def collisions(
     X, q, cols, indptr, rows, vals, starts, p_L, p_LB, r_LB, has_table, n_table, h_table,
@@ -548,18 +564,23 @@ def collisions(
             _link_in_O(R, flat, link, XL)
             cx, cy, cz = _placed(XL, p_LB, link)
             reach = r_LB[link] + SPHERE_SLACK
-            clear = math.sqrt(cx * cx + cy * cy + cz * cz) >= radius + reach
-            if clear and has_table:
+            off_object = math.sqrt(cx * cx + cy * cy + cz * cz) >= radius + reach
+            above_table = not has_table
+            if not above_table:
                 above = cx * n_table[0] + cy * n_table[1] + cz * n_table[2] - n_norm * reach
-                clear = above >= h_table
-            if clear:
+                above_table = above >= h_table
+            if off_object and above_table:
                 continue
+            if not off_object:
+                off_object = ball_outside(kind, prm, table, cx, cy, cz, reach, margin)
+                if off_object and above_table:
+                    continue
             for i in range(starts[link], starts[link + 1]):
                 x, y, z = _placed(XL, p_L, i)
-                if has_table and x * n_table[0] + y * n_table[1] + z * n_table[2] < h_table:
+                if not above_table and (x * n_table[0] + y * n_table[1] + z * n_table[2] < h_table):
                     bad[b] = True
                     break
-                if _inside(x, y, z, r2, center, half, kind, prm, table, margin):
+                if not off_object and _inside(x, y, z, r2, center, half, kind, prm, table, margin):
                     bad[b] = True
                     break
             if bad[b]:

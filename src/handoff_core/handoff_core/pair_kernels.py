@@ -21,7 +21,15 @@ import math
 import numpy as np
 from numba import njit
 
-from handoff_core.kernels import SPHERE_SLACK, _apply, _inside, _link_in_O, _monomials, _placed
+from handoff_core.kernels import (
+    SPHERE_SLACK,
+    _apply,
+    _inside,
+    _link_in_O,
+    _monomials,
+    _placed,
+    ball_outside,
+)
 
 
 @njit(cache=True)
@@ -98,7 +106,8 @@ def receiver_collisions(
     `kernels.collisions`), `shape_link`, `X_LS`, `r_half`, `r_is_cyl`.
 
     Each sample test visits a link's samples only when its samples' bounding sphere
-    (`p_LB`, `r_LB`) could fail it: the sphere within the object's bounding sphere,
+    (`p_LB`, `r_LB`) could fail it: the sphere within the object's bounding sphere and
+    not off the object (`kernels.ball_outside`),
     not wholly on or above a place plane, within reach of the hander's bounding sphere
     (each by `kernels.SPHERE_SLACK`).
     """
@@ -125,6 +134,8 @@ def receiver_collisions(
             reach = r_LB[link] + SPHERE_SLACK
             cx, cy, cz = c_O[link, 0], c_O[link, 1], c_O[link, 2]
             if math.sqrt(cx * cx + cy * cy + cz * cz) >= radius + reach:
+                continue
+            if ball_outside(kind, prm, table, cx, cy, cz, reach, margin):
                 continue
             for i in range(starts[link], starts[link + 1]):
                 x, y, z = _placed(XLs[link], p_L, i)
