@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from handoff_core.gws import GwsParams, GwsQuality, contact_wrenches, grasp_quality
+from handoff_core.gws import (
+    GwsParams,
+    GwsQuality,
+    contact_wrenches,
+    convex_hull,
+    grasp_quality,
+)
 from handoff_core.transforms import rotvec_to_matrix
 
 RADIUS = 0.038  # Table 5.1 sphere
@@ -168,3 +174,53 @@ def test_bad_input_raises_value_error():
         GwsParams(cone_edges=4.5)
     with pytest.raises(ValueError, match="torque_scale"):
         GwsParams(torque_scale=0.0)
+
+
+def _default_hull_quality(p, n, params, scale):
+    """epsilon and volume by qhull's default options (with pre-merging)."""
+    from scipy.spatial import ConvexHull
+
+    hull = ConvexHull(contact_wrenches(p, n, params.mu, params.cone_edges, scale))
+    return -hull.equations[:, -1].max(), hull.volume
+
+
+def test_hulls_without_pre_merging_are_those_of_the_default_options():
+    """Random grasps of 3-6 contacts: the fast hull (qhull "Q0") gives the default
+    options' epsilon and volume within 1e-9 relative."""
+    rng = np.random.default_rng(4)
+    params, n_fast = GwsParams(), 0
+    for _ in range(30):
+        k = int(rng.integers(3, 7))
+        p = rng.normal(size=(k, 3))
+        p *= 0.04 / np.linalg.norm(p, axis=1)[:, None]
+        n = -p + rng.normal(scale=0.01, size=(k, 3))
+        q = grasp_quality(p, n, params, torque_scale=0.04)
+        eps, vol = _default_hull_quality(p, n / np.linalg.norm(n, axis=1)[:, None], params, 0.04)
+        assert q.volume == pytest.approx(vol, rel=1e-9)
+        assert q.epsilon == pytest.approx(max(eps, 0.0), rel=1e-9, abs=1e-12)
+        n_fast += q.epsilon > 0
+    assert n_fast >= 10  # force closure, often
+
+
+def test_a_precision_error_without_pre_merging_falls_back_to_the_default():
+    """Two patches of three contacts on opposite faces (one normal per patch) make
+    qhull's "Q0" report concave facets; the quality is then the default options'."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    rng = np.random.default_rng(0)
+    p = np.vstack(
+        [
+            np.c_[np.full(3, 0.03), rng.uniform(-0.02, 0.02, (3, 2))],
+            np.c_[np.full(3, -0.03), rng.uniform(-0.02, 0.02, (3, 2))],
+        ]
+    )
+    n = np.repeat([[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0]], 3, axis=0)
+    params = GwsParams()
+    w = contact_wrenches(p, n, params.mu, params.cone_edges, 0.05)
+    with pytest.raises(QhullError):
+        ConvexHull(w, qhull_options="Q0")
+    hull = convex_hull(w)
+    eps, vol = _default_hull_quality(p, n, params, 0.05)
+    assert hull.volume == vol and -hull.equations[:, -1].max() == eps
+    q = grasp_quality(p, n, params, torque_scale=0.05)
+    assert (q.epsilon, q.volume) == (max(eps, 0.0), vol) and q.volume > 0

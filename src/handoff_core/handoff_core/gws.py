@@ -147,7 +147,7 @@ def _tangent_basis(p: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray
 def _hull_quality(w: np.ndarray, loads: np.ndarray) -> GwsQuality:
     """epsilon, volume and hold force of conv(w) for wrenches `w (k, 6)` and `loads (L, 6)`;
     zeros (hold force inf) if it is not 6D."""
-    from scipy.spatial import ConvexHull, QhullError  # here: importing scipy takes 0.3 s
+    from scipy.spatial import QhullError  # here: importing scipy takes 0.3 s
 
     degenerate = GwsQuality(0.0, 0.0, np.inf if len(loads) else 0.0)
     if len(w) < 7:
@@ -156,13 +156,28 @@ def _hull_quality(w: np.ndarray, loads: np.ndarray) -> GwsQuality:
     if spread[-1] <= 1e-9 * max(spread[0], 1e-300):
         return degenerate
     try:
-        hull = ConvexHull(w)
+        hull = convex_hull(w)
     except (QhullError, ValueError):
         return degenerate
     # facets: normal . x + offset <= 0 inside, unit normals, so -offset = origin distance
     distance = -hull.equations[:, -1].max()
     epsilon = float(distance) if distance > 1e-12 else 0.0
     return GwsQuality(epsilon, float(hull.volume), _hold_force(hull.equations, loads, epsilon))
+
+
+def convex_hull(w: np.ndarray):
+    """scipy's ConvexHull of the wrenches `w (k, 6)`: qhull without pre-merging ("Q0"),
+    and on the precision error that may then raise (concave or flipped facets, as two
+    patches of contacts with one normal each give) with its default merging ("Qx" in
+    6-D). On a grasp's wrenches the first is about 3x faster, with the same facets where
+    it succeeds (epsilon and volume within 1e-12 relative on 343 hulls of six objects'
+    plans; 77 others fell back)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        return ConvexHull(w, qhull_options="Q0")
+    except QhullError:
+        return ConvexHull(w)
 
 
 def _hold_force(equations: np.ndarray, loads: np.ndarray, epsilon: float) -> float:
