@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from handoff_core import closing_kernels, kernels
 from handoff_core.gripper import GripperModel
 from handoff_core.objects import GraspObject
 from handoff_core.primitive_samples import primitive_surface_samples
@@ -110,6 +111,18 @@ class FingerCloser:
         self._distal_link = [
             names.index(joint_child[gripper.joint_names[j]]) if j >= 0 else -1 for j in self._distal
         ]
+        k = gripper._k
+        starts = np.cumsum([0, *(len(p) for p in self._samples)])
+        self._pose_table = (  # closing_kernels.blocked_links: link poses, dense samples
+            np.ascontiguousarray(k.mono_cols, dtype=np.int64),
+            *(
+                np.ascontiguousarray(a, dtype=np.float64 if a.dtype.kind == "f" else np.int64)
+                for a in kernels.sparse_columns(k.W_pose)
+            ),
+            starts.astype(np.int64),
+            np.ascontiguousarray(np.concatenate(self._samples), dtype=np.float64),
+            *_sample_balls(self._samples),
+        )
 
     def _blocked_at(
         self,
@@ -121,8 +134,35 @@ class FingerCloser:
     ) -> np.ndarray:
         """`(len(postures), len(links))` bool: link `links[j]` at finger posture
         `postures[i]` reaches into the object (a sample at a negative distance) or below
-        the table top. One closest-point query for all of them: each point's answer is its
-        own, so this is the posture-by-posture test at the cost of one call."""
+        the table top. Compiled (`closing_kernels.blocked_links`) for an object and for
+        an object with a hander gripper of primitives; otherwise `_blocked_at_reference`."""
+        args = _blocking_args(obj)
+        if args is None:
+            return self._blocked_at_reference(obj, X_OG, postures, links, table)
+        n_O, h = (np.zeros(3), 0.0) if table is None else table
+        return closing_kernels.blocked_links(
+            np.ascontiguousarray(X_OG, dtype=np.float64),
+            np.array(postures, dtype=np.float64).reshape(len(postures), -1),
+            np.asarray(links, dtype=np.int64),
+            *self._pose_table,
+            *args[:7],
+            table is not None,
+            np.ascontiguousarray(n_O, dtype=np.float64),
+            float(h),
+            *args[7:],
+        )
+
+    def _blocked_at_reference(
+        self,
+        obj: GraspObject,
+        X_OG: np.ndarray,
+        postures: Sequence[np.ndarray],
+        links: Sequence[int],
+        table: tuple[np.ndarray, float] | None,
+    ) -> np.ndarray:
+        """`_blocked_at` by numpy and the body's `closest_points_near` (any body). One
+        closest-point query for all of them: each point's answer is its own, so this is
+        the posture-by-posture test at the cost of one call."""
         points, clearance = [], []
         for q in postures:
             X_GL = self.gripper.link_poses(q)
@@ -238,7 +278,7 @@ class FingerCloser:
                 X = X_OG.copy()
                 X[:3, 3] = X_OG[:3, 3] - i * step * z_O
                 poses.append(X)
-            clear = np.flatnonzero(self._penetrations(obj, poses, q) <= self.params.tolerance)
+            clear = np.flatnonzero(~self._deeper_than_tolerance(obj, poses, q))
             if clear.size:
                 return poses[clear[0]], moves[clear[0]] * step
         return np.array(X_OG, dtype=float), float("inf")
@@ -247,6 +287,23 @@ class FingerCloser:
         """The body whose contacts and penetration count (`contacts`, `_penetrations`):
         `obj` itself (a subclass may take a part of it)."""
         return obj
+
+    def _deeper_than_tolerance(
+        self, obj: GraspObject, poses: Sequence[np.ndarray], q: np.ndarray
+    ) -> np.ndarray:
+        """`(len(poses),)` bool: `_penetrations` > `tolerance`, compiled
+        (`closing_kernels.deep_poses`) for a `GraspObject` touched body."""
+        touched = self._touched(obj)
+        if not isinstance(touched, GraspObject):
+            return self._penetrations(obj, poses, q) > self.params.tolerance
+        cols, indptr, rows, vals, starts, p_L, p_LB, r_LB = self._pose_table
+        return closing_kernels.deep_poses(
+            np.array(poses, dtype=np.float64).reshape(-1, 4, 4),
+            np.ascontiguousarray(q, dtype=np.float64),
+            cols, indptr, rows, vals, starts, p_L, p_LB, r_LB,
+            *touched.near_query_args(),
+            float(self.params.tolerance),
+        )  # fmt: skip
 
     def _penetrations(
         self, obj: GraspObject, poses: Sequence[np.ndarray], q: np.ndarray
@@ -305,6 +362,38 @@ class FingerCloser:
                     )
                 )
         return found, deepest
+
+
+def _sample_balls(samples: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Per link, a ball around its samples `(m, 3)`: centres `(nl, 3)` (the box's middle)
+    and radii `(nl,)` [m] grown by `kernels.SPHERE_SLACK` (0 without samples)."""
+    centre, radius = np.zeros((len(samples), 3)), np.zeros(len(samples))
+    for i, p in enumerate(samples):
+        if len(p):
+            centre[i] = 0.5 * (p.min(axis=0) + p.max(axis=0))
+            radius[i] = np.linalg.norm(p - centre[i], axis=1).max() + kernels.SPHERE_SLACK
+    return centre, radius
+
+
+_NO_PRIMITIVES = (
+    np.zeros((0, 4, 4)), np.zeros((0, 3)), np.zeros(0, dtype=np.bool_), np.zeros(3), 0.0,
+)  # fmt: skip
+"""No hander primitives: `closing_kernels.blocked_links`' last three arguments."""
+
+
+def _blocking_args(obj) -> tuple | None:
+    """The body's arguments of `closing_kernels.blocked_links` (its object's
+    `near_query_args`, then the hander's primitives): a `GraspObject`, or an
+    `obstacles.ObjectWithObstacle` whose hander gripper has primitives only; else None."""
+    from handoff_core.obstacles import ObjectWithObstacle  # it imports this module
+
+    if isinstance(obj, GraspObject):
+        return (*obj.near_query_args(), *_NO_PRIMITIVES)
+    if isinstance(obj, ObjectWithObstacle) and isinstance(obj.obj, GraspObject):
+        primitives = obj.hander.primitive_arrays()
+        if primitives is not None:
+            return (*obj.obj.near_query_args(), *primitives)
+    return None
 
 
 def _patch_contacts(

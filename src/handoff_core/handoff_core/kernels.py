@@ -780,6 +780,9 @@ def _compile_all() -> None:
     from handoff_core import annealing_block  # the hander's steps in one loop
 
     annealing_block.warm()
+    from handoff_core import closing_kernels  # the closing's contact test
+
+    closing_kernels.warm()
 
 
 def main(argv: list[str] | None = None) -> int:

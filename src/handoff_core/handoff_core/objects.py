@@ -141,6 +141,7 @@ class GraspObject:
         self._kernel_shape: KernelShape | None = None
         self._vertex_grids: dict[int, VertexGrid] = {}
         self._min_width: float | None = None
+        self._near_args: tuple | None = None
 
     @property
     def notes(self) -> list[str]:
@@ -187,6 +188,26 @@ class GraspObject:
         if self._kernel_shape is None:
             self._kernel_shape = self._shape.kernel_shape()
         return self._kernel_shape
+
+    def near_query_args(self) -> tuple:
+        """The object's arguments of `closing_kernels.blocked_links`, which answer the sign
+        of `closest_points_near(p, 0)`: (kind, prm, table, the mesh's face tables, the
+        voxel field's error bound [m], the mesh's bounding box lo, hi); a primitive's
+        last four are unused placeholders of the same types. Built on first use."""
+        if self._near_args is None:
+            ks = self.kernel_shape
+            f8 = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
+            if isinstance(self._shape, _MeshField):
+                lo, hi = self.mesh.bounds
+                tail = (self._shape.tables(), math.sqrt(3.0) * ks.prm[3] + FIELD_SLACK, lo, hi)
+            else:
+                tail = (_NO_MESH_TABLES, 0.0, np.zeros(3), np.zeros(3))
+            mesh, bound, lo, hi = tail
+            self._near_args = (
+                int(ks.kind), f8(ks.prm), f8(ks.table), tuple(f8(t) for t in mesh),
+                float(bound), f8(lo), f8(hi),
+            )  # fmt: skip
+        return self._near_args
 
     def fast_closest_points(self, p_OQ: np.ndarray) -> ClosestPoints:
         """`closest_points` by the compiled query of `kernel_shape`: the same for the
@@ -594,6 +615,11 @@ class _Sphere(_Shape):
 
 
 _PRIMITIVE_SHAPES = (_Box, _Prism, _Sphere)
+_NO_MESH_TABLES = (
+    *(np.zeros((0, 3)) for _ in range(3)), np.zeros((0, 7, 3)), np.zeros((0, 3)), np.zeros(0),
+    np.zeros((0, 3)), np.zeros(0),
+)  # fmt: skip
+"""`_MeshField.tables`' types, empty: a primitive's placeholder in `near_query_args`."""
 """The shapes answered analytically (`GraspObject.closest_points`: compiled)."""
 
 

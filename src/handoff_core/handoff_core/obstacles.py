@@ -56,6 +56,23 @@ class HanderObstacle:
         self.center_O = 0.5 * (lo + hi)
         self.radius = float(np.linalg.norm(hull_O - self.center_O, axis=1).max())
 
+    def primitive_arrays(self) -> tuple | None:
+        """Its primitives in O for the compiled closing (`closing_kernels`): poses X_OS
+        `(S, 4, 4)`, half sizes `(S, 3)` (a cylinder's (r, r, L / 2)), whether each is a
+        cylinder `(S,)`, and a ball (centre `(3,)`, radius [m]) holding every primitive's
+        half-diagonal ball; None when it has mesh primitives (the numpy path serves)."""
+        prims = self.gripper.primitives
+        if prims.mesh_idx.size:
+            return None
+        is_cyl = np.zeros(len(prims.shape_link), dtype=np.bool_)
+        is_cyl[prims.cyl_idx] = True
+        X_OS = np.ascontiguousarray(self.X_OS[0], dtype=np.float64)
+        half = np.ascontiguousarray(prims.half, dtype=np.float64)
+        reach = np.linalg.norm(X_OS[:, :3, 3] - self.center_O, axis=1) + np.linalg.norm(
+            half, axis=1
+        )
+        return X_OS, half, is_cyl, self.center_O.astype(np.float64), float(reach.max()) + 1e-9
+
     def _in_ball(self, p_O: np.ndarray, clearance: float) -> np.ndarray:
         """`(M,)` bool: points within `clearance` [m] of the bounding sphere."""
         d = p_O - self.center_O
