@@ -172,13 +172,19 @@ class HanderPlanner:
             backend=params.backend,
         )  # fmt: skip
         ik_cache: dict[bytes, np.ndarray | None] = {}
+        palm_cache: dict[bytes, np.ndarray] = {}  # X_OG of the states checked
         rng = np.random.default_rng(params.seed)
+
+        def palm_pose(s: np.ndarray, key: bytes) -> np.ndarray:
+            if key not in palm_cache:
+                palm_cache[key] = space.to_grasps(s[None, :])[0][0]
+            return palm_cache[key]
 
         def ik_solution(s: np.ndarray) -> np.ndarray | None:
             key = np.asarray(s, dtype=float).tobytes()
             if key not in ik_cache:
-                X_OG, _ = space.to_grasps(s[None, :])
-                result = self.arm.ik(X_BO @ X_OG[0], restarts=params.ik_restarts, rng=rng)
+                X_OG = palm_pose(s, key)
+                result = self.arm.ik(X_BO @ X_OG, restarts=params.ik_restarts, rng=rng)
                 ik_cache[key] = result.q if result.success else None
             return ik_cache[key]
 
@@ -191,9 +197,9 @@ class HanderPlanner:
             """`presents` for a state whose pick IK succeeded (seeded there)."""
             key = np.asarray(s, dtype=float).tobytes()
             if key not in handoff_cache:
-                X_OG, _ = space.to_grasps(s[None, :])
                 n_handoff["solves"] += 1
-                handoff_cache[key] = self.presents(X_OG[0], params, ik_solution(s), handoff_rng)
+                q_pick = ik_solution(s)
+                handoff_cache[key] = self.presents(palm_pose(s, key), params, q_pick, handoff_rng)
             return handoff_cache[key]
 
         def feasible(s: np.ndarray) -> bool:
