@@ -3,17 +3,19 @@
     git worktree add /tmp/before <commit>
     python -m benchmarks.versions /tmp/before/src/handoff_core src/handoff_core
 
-- Each round runs one process per version, alternated (`--rounds`, default 3), with its
-  `handoff_core` tree first on PYTHONPATH: the hander plan (n_h = 70,000, K_h = 6,
-  seed 0; the median of `--hander-runs` after one warm-up plan of the object) and all
-  of Algorithm 1 (n_r = 70,000, K_r = 6, 2 workers; the median of `--alg1-runs`, after
-  one short warm-up of the process) for the six Table 5.1 objects and the 1,280-face
-  mesh (`hander.mesh_object`).
+- Each round runs, object by object, one process per version, alternated (`--rounds`,
+  default 3), with its `handoff_core` tree first on PYTHONPATH: the hander plan
+  (n_h = 70,000, K_h = 6, seed 0; the median of `--hander-runs` after one warm-up
+  plan of the object) and all of Algorithm 1 (n_r = 70,000, K_r = 6, 2 workers; the
+  median of `--alg1-runs`, after one short warm-up of the process) for the six
+  Table 5.1 objects and the 1,280-face mesh (`hander.mesh_object`).
 - Prints, per object, the medians over the rounds for both versions and their ratio
   (second / first), whether both planned the same ranked grasps (their Q_p and hander
   palm poses to 1e-9), and the yardstick before and after.
 Machines of one kind drift in speed within minutes (the yardstick read 0.10-0.19 s in
-one hour), so only the ratios of one such run mean anything.
+one hour; one process per version for all objects gave ratios scattered by +-30 %),
+so the versions alternate every few seconds, and only the ratios of one run mean
+anything.
 """
 
 from __future__ import annotations
@@ -84,11 +86,11 @@ def measure(objects: list[str], hander_runs: int, alg1_runs: int) -> dict:
     return out
 
 
-def _run(core: Path, args: argparse.Namespace) -> dict:
+def _run(core: Path, objects: str, args: argparse.Namespace) -> dict:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(core.resolve()), str(ROOT), env.get("PYTHONPATH", "")])
     command = [
-        *(sys.executable, "-m", "benchmarks.versions", "--measure", args.objects),
+        *(sys.executable, "-m", "benchmarks.versions", "--measure", objects),
         *("--hander-runs", str(args.hander_runs), "--alg1-runs", str(args.alg1_runs)),
     ]
     done = subprocess.run(command, env=env, cwd=ROOT, capture_output=True, text=True)
@@ -127,16 +129,18 @@ def main(argv: list[str] | None = None) -> int:
         if not (core / "handoff_core" / "__init__.py").is_file():
             parser.error(f"{core} holds no handoff_core package")
     print_yardstick()
-    runs: dict[str, list[dict]] = {"first": [], "second": []}
+    objects = args.objects.split(",")
+    runs: dict[str, list[dict]] = {k: [{} for _ in range(args.rounds)] for k in ("first", "second")}
     for r in range(args.rounds):
-        for key, core in (("first", args.first), ("second", args.second)):
-            print(f"round {r + 1}/{args.rounds}: {core}", file=sys.stderr, flush=True)
-            runs[key].append(_run(core, args))
+        for name in objects:  # one short process per version and object: the machine's
+            for key, core in (("first", args.first), ("second", args.second)):  # drift
+                print(f"round {r + 1}/{args.rounds}: {name}, {core}", file=sys.stderr, flush=True)
+                runs[key][r].update(_run(core, name, args))
     print(f"medians of {args.rounds} rounds; second / first")
     print(
         f"{'object':>16} {'hander [s]':>17} {'ratio':>6} {'Algorithm 1 [s]':>17} {'ratio':>6} same"
     )
-    for name in args.objects.split(","):
+    for name in objects:
         h = [statistics.median(run[name]["hander"] for run in runs[k]) for k in runs]
         a = [statistics.median(run[name]["alg1"] for run in runs[k]) for k in runs]
         same = all(
