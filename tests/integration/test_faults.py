@@ -67,6 +67,17 @@ def topics_on_disk(bag: Path) -> set[str]:
     return {m.topic for m in read_bag(bag)}
 
 
+def topics_in_metadata(bag: Path) -> set[str]:
+    """Topics listed with messages in the bag's metadata.yaml (rewritten every second)."""
+    path = bag / "metadata.yaml"
+    if not path.is_file():
+        return set()
+    info = yaml.safe_load(path.read_text())["rosbag2_bagfile_information"]
+    return {
+        t["topic_metadata"]["name"] for t in info["topics_with_message_count"] if t["message_count"]
+    }
+
+
 def test_demo_with_unknown_object_gives_the_planners_reason(tmp_path: Path):
     proc = subprocess.run(
         [
@@ -176,9 +187,11 @@ def test_recorder_killed_keeps_what_it_had(tmp_path: Path):
         assert graph.wait_recorded(["/plan_handoff/_service_event"])
         response = client.call(PlanHandoff, "/plan_handoff", request, 300.0, graph, server=HANDER)
         assert response.success, response.message
-        # On disk once the writer has flushed its chunk (it does so every 0.5 s).
+        # On disk once the writer has flushed its chunk (it does so every 0.5 s), and in
+        # metadata.yaml once it has been rewritten after that (every 1 s).
         wanted = {"/handoff/ranked_grasps", "/plan_handoff/_service_event"}
         assert wait_until(lambda: wanted <= topics_on_disk(bag), WAIT), node_logs(graph)
+        assert wait_until(lambda: wanted <= topics_in_metadata(bag), WAIT), node_logs(graph)
         graph.supervisor.kill(RECORDER)
         assert wait_until(lambda: bool(graph.dead()), WAIT)
         (death,) = graph.check()
