@@ -6,6 +6,8 @@
 - Wall time of a complete hander plan (annealing, IK checks, closing, GWS) at
   n_h = 70,000, K_h = 6 for the six objects of Table 5.1 and a generated 1,280-face
   mesh, with the compiled kernels (median of `RUNS`) and the numpy reference (one run),
+  the yardstick read just before the object and the plan's time over the target scaled
+  by it (the machine's speed drifts by up to 2x within an hour),
   their ratio, t_i = annealing time / iterations against the thesis' 0.83 ms, and the
   grasps found (K honoured: 6 of 6, or the shortfall).
 - Batched chains against one chain at the same evaluation budget: the best
@@ -98,10 +100,13 @@ def plans(planner: HanderPlanner, scene, scale: float) -> None:
     )
     print(
         f"{'object':>22} {'compiled [s]':>12} {'numpy [s]':>9} {'ratio':>6} {'t_i [us]':>8} "
-        f"{'thesis/t_i':>10} {'rank1 eps':>9} {'grasps':>6}"
+        f"{'thesis/t_i':>10} {'rank1 eps':>9} {'grasps':>6} {'yardstick':>9} {'/target':>7}"
     )
     t_is = []
     for obj in bench_objects():
+        y = yardstick()  # the machine's speed drifts within minutes: read it per object
+        target = TARGET_PLAN_MESH if obj.name.startswith("mesh_") else TARGET_PLAN
+        target *= scale if y is None else y / REFERENCE_YARDSTICK
         X_BO = object_pose(scene, obj)
         walls, plan = [], None
         for _ in range(RUNS):
@@ -117,7 +122,8 @@ def plans(planner: HanderPlanner, scene, scale: float) -> None:
         eps = plan.grasps[0].hander.epsilon if plan.grasps else float("nan")
         print(
             f"{obj.name:>22} {wall:>12.2f} {wall_numpy:>9.2f} {wall_numpy / wall:>5.1f}x "
-            f"{1e6 * t_i:>8.1f} {THESIS_T_I / t_i:>10.0f} {eps:>9.3f} {len(plan.grasps):>4}/6"
+            f"{1e6 * t_i:>8.1f} {THESIS_T_I / t_i:>10.0f} {eps:>9.3f} {len(plan.grasps):>4}/6 "
+            f"{y or float('nan'):>8.3f}s {wall / target:>6.1f}x"
         )
         if plan.shortfall:
             print(f"{'':>22} {plan.shortfall}")

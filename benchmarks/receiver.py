@@ -6,14 +6,21 @@ n_h = n_r = 70,000, K_h = K_r = 6 for the six objects of Table 5.1 and a generat
 (one run each) and their ratio. The thesis' estimate is eq 5.1:
 (n_h + K n_r) t_i = (70,000 + 6 x 70,000) x 0.83 ms = 407 s. Issue 14's targets
 (<= 2 s per object, 4 s on a 1,000-face mesh, at a yardstick of 0.25 s) are printed
-scaled by this run's yardstick.
+scaled by this run's yardstick, and each object's time over its target scaled by the
+yardstick read just before it.
 """
 
 from __future__ import annotations
 
 import time
 
-from benchmarks.hander import bench_objects, object_pose, print_yardstick
+from benchmarks.hander import (
+    REFERENCE_YARDSTICK,
+    bench_objects,
+    object_pose,
+    print_yardstick,
+    yardstick,
+)
 from handoff_core.algorithm1 import plan_handoff
 from handoff_core.hander_planner import HanderParams, HanderPlanner
 from handoff_core.receiver_planner import ReceiverParams, ReceiverPlanner
@@ -38,9 +45,13 @@ def main(workers: int = 2) -> None:
     )
     print(
         f"{'object':>22} {'compiled [s]':>12} {'hander [s]':>10} {'receivers [s]':>13} "
-        f"{'numpy [s]':>9} {'ratio':>6} {'vs 407 s':>8} {'rank1 Q_p':>9} {'free pairs':>10}"
+        f"{'numpy [s]':>9} {'ratio':>6} {'vs 407 s':>8} {'rank1 Q_p':>9} {'free pairs':>10} "
+        f"{'yardstick':>9} {'/target':>7}"
     )
     for obj in bench_objects():
+        y = yardstick()  # the machine's speed drifts within minutes: read it per object
+        target = TARGET_MESH if obj.name.startswith("mesh_") else TARGET
+        target *= scale if y is None else y / REFERENCE_YARDSTICK
         X_BO = object_pose(scene, obj)
         walls, plans = {}, {}
         for backend in ("compiled", "numpy"):
@@ -65,7 +76,7 @@ def main(workers: int = 2) -> None:
             f"{obj.name:>22} {wall:>12.1f} {wall - plan.timing['receivers']:>10.1f} "
             f"{plan.timing['receivers']:>13.1f} {walls['numpy']:>9.1f} "
             f"{walls['numpy'] / wall:>5.1f}x {THESIS_SECONDS / wall:>7.0f}x "
-            f"{q_p:>9.3f} {free:>4}/{pairs:<5}"
+            f"{q_p:>9.3f} {free:>4}/{pairs:<5} {y or float('nan'):>8.3f}s {wall / target:>6.1f}x"
         )
     print_yardstick()
 
