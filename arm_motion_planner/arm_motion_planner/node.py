@@ -27,7 +27,8 @@ under a namespace (``--ros-args -r __ns:=/<ns>``) they are /<ns>/...
   feasible plan is published; every attempt, with the code of each failure, is
   published on /<arm>/grasp_attempts (handoff_msgs/msg/GraspAttempts, reliable,
   transient local, depth 1) after each message handled.
-- subscriptions /<arm>/joint_states (sensor_msgs/JointState): the start of every plan,
+- subscriptions /<arm>/joint_states (sensor_msgs/JointState), the newest message taken at
+  the start of every plan (`handoff_ros.latest`: no work per message at rest),
   and the pose of the other arm as an obstacle; the scene's home configuration until a
   state arrives; the finger joints, when a state has them all, shape each hand's
   collision model (open until then).
@@ -46,7 +47,7 @@ import threading
 import time
 
 import numpy as np
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
@@ -72,6 +73,7 @@ from handoff_msgs.msg import GraspAttempts, ObjectDescription, RankedGrasps
 from handoff_msgs.srv import PlanArmTrajectory
 from handoff_ros import conversions as ros_conversions
 from handoff_ros import graph, motion_conversions
+from handoff_ros.latest import LatestMessage
 from handoff_ros.parameters import (
     ParameterSpec,
     declare,
@@ -194,13 +196,11 @@ class ArmMotionPlannerNode(Node):
         self._object_cache: tuple[tuple, GraspObject] | None = None
         self._plan_lock = threading.Lock()
         self._state_lock = threading.Lock()
-        self._positions: dict[str, np.ndarray] = {}
-        self._fingers: dict[str, np.ndarray] = {}
         self._object: tuple[object, np.ndarray, str] | None = None
         if p["use_scene_object"]:
             obj = load_object(self._scene.object_spec)
             self._object = (obj.mesh, self._scene.object_pose_on_table(obj.vertices), obj.name)
-        states = ReentrantCallbackGroup()
+        self._states: dict[str, LatestMessage[JointState]] = {}
         self._trajectory_pubs = {}
         self._attempt_pubs = {}
         for name in self._planner.arms:
@@ -210,12 +210,9 @@ class ArmMotionPlannerNode(Node):
             self._attempt_pubs[name] = self.create_publisher(
                 GraspAttempts, graph.grasp_attempts(name), graph.RESULT_QOS
             )
-            self.create_subscription(
-                JointState,
-                graph.joint_states(name),
-                lambda msg, arm=name: self._on_joint_state(arm, msg),
-                graph.JOINT_STATE_SUBSCRIPTION_QOS,
-                callback_group=states,
+            # read at the start of a plan, not per message (handoff_ros.latest)
+            self._states[name] = LatestMessage(
+                self, JointState, graph.joint_states(name), graph.JOINT_STATE_SUBSCRIPTION_QOS
             )
         self.create_subscription(
             RankedGrasps,
@@ -239,23 +236,23 @@ class ArmMotionPlannerNode(Node):
 
     # ----------------------------------------------------------------- state
 
-    def _on_joint_state(self, arm: str, msg: JointState) -> None:
-        entry = self._planner.arm(arm)
-        q = ros_conversions.joint_positions(msg, entry.joint_names)
-        fingers = entry.gripper.joint_names if entry.gripper is not None else []
-        q_fingers = ros_conversions.joint_positions(msg, fingers) if fingers else None
-        with self._state_lock:
-            if q is not None:
-                self._positions[arm] = q
-            if q_fingers is not None:
-                self._fingers[arm] = q_fingers
-
     def _world(self) -> WorldState:
         """Measured joints (home until measured), fingers and the node's object."""
+        positions = {n: a.home.copy() for n, a in self._planner.arms.items()}
+        fingers = {}
+        for arm, state in self._states.items():
+            msg = state.get()
+            if msg is None:
+                continue
+            entry = self._planner.arm(arm)
+            q = ros_conversions.joint_positions(msg, entry.joint_names)
+            if q is not None:
+                positions[arm] = q
+            if entry.gripper is not None and entry.gripper.joint_names:
+                q_fingers = ros_conversions.joint_positions(msg, entry.gripper.joint_names)
+                if q_fingers is not None:
+                    fingers[arm] = q_fingers
         with self._state_lock:
-            positions = {n: a.home.copy() for n, a in self._planner.arms.items()}
-            positions.update({n: q.copy() for n, q in self._positions.items()})
-            fingers = {n: q.copy() for n, q in self._fingers.items()}
             obj = self._object
         if obj is None:
             return WorldState(positions, finger_positions=fingers)
