@@ -8,6 +8,7 @@ the reason, which the nodes answer as `success=false`.
 from __future__ import annotations
 
 import math
+from array import array
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
@@ -397,12 +398,20 @@ def joint_positions(msg: JointState, joint_names: Sequence[str]) -> np.ndarray |
 
 def joint_state_msg(snapshot: JointStateSnapshot, stamp: Time) -> JointState:
     """sensor_msgs/JointState of a simulator snapshot: rad, rad/s, N m."""
-    msg = JointState()
+    return fill_joint_state(JointState(), snapshot, stamp)
+
+
+def fill_joint_state(msg: JointState, snapshot: JointStateSnapshot, stamp: Time) -> JointState:
+    """`joint_state_msg` written into `msg` (a stream reuses one message per period; the
+    names are set only when they change) and returned."""
     msg.header.stamp = stamp
-    msg.name = list(snapshot.names)
-    msg.position = [float(v) for v in snapshot.positions]
-    msg.velocity = [float(v) for v in snapshot.velocities]
-    msg.effort = [float(v) for v in snapshot.efforts]
+    names = list(snapshot.names)
+    if msg.name != names:
+        msg.name = names
+    # array('d') is what the message stores: its setter takes one without a per-item check
+    msg.position = array("d", np.asarray(snapshot.positions, dtype=float).tolist())
+    msg.velocity = array("d", np.asarray(snapshot.velocities, dtype=float).tolist())
+    msg.effort = array("d", np.asarray(snapshot.efforts, dtype=float).tolist())
     return msg
 
 

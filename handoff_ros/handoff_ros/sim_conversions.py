@@ -26,6 +26,7 @@ from handoff_core.motion.trajectory import Trajectory
 from handoff_core.scene import WORLD_FRAME
 from handoff_core.sim.driver import ArmState, ContactChange, WorldSnapshot
 from handoff_core.sim.tasks import FingerOutcome, MoveOutcome
+from handoff_core.transforms import matrix_to_quat
 from handoff_msgs.msg import ArmSnapshot, ContactEvent
 from handoff_msgs.msg import PhaseStats as PhaseStatsMsg
 from handoff_msgs.srv import ExecuteTrajectory, GripperCommand, SimMonitor
@@ -292,10 +293,18 @@ def snapshot_from_response(response: SimMonitor.Response) -> WorldSnapshot:
 
 def object_pose_msg(X_WO: np.ndarray, stamp: Time) -> PoseStamped:
     """geometry_msgs/PoseStamped of the object's pose X_WO in the world frame."""
-    msg = PoseStamped()
+    return fill_object_pose(PoseStamped(), X_WO, stamp)
+
+
+def fill_object_pose(msg: PoseStamped, X_WO: np.ndarray, stamp: Time) -> PoseStamped:
+    """`object_pose_msg` written into `msg` (a stream reuses one message per period)."""
     msg.header.stamp = stamp
     msg.header.frame_id = WORLD_FRAME
-    msg.pose = matrix_to_pose(X_WO)
+    position, orientation = msg.pose.position, msg.pose.orientation
+    position.x, position.y, position.z = X_WO[:3, 3].tolist()
+    orientation.x, orientation.y, orientation.z, orientation.w = matrix_to_quat(
+        X_WO[:3, :3]
+    ).tolist()
     return msg
 
 

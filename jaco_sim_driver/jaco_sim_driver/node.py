@@ -15,8 +15,8 @@ graph; under a namespace (``--ros-args -r __ns:=/<ns>``) they are /<ns>/<arm>/..
   trajectory and answers when it is over: completed, stopped (by its guard: with
   guard_support the arm stops as soon as the object touches the table or the floor; or
   by a cancel, a newer trajectory or a reset: success false), or refused (nothing moved);
-- publishes /<arm>/joint_states (sensor_msgs/JointState, arm then finger joints) on a
-  timer at `joint_state_rate` Hz;
+- publishes /<arm>/joint_states (sensor_msgs/JointState, arm then finger joints) at
+  `joint_state_rate` Hz (from a thread of its own, not an executor timer);
 - serves /<arm>/gripper_command (handoff_msgs/srv/GripperCommand): OPEN, CLOSE until the
   fingers stall, SHAPE to joint_positions, RELEASE towards joint_positions until no
   gripper link has touched the object for free_time (targets checked: one finite value
@@ -74,6 +74,7 @@ from handoff_ros.parameters import (
     start_only,
     values,
 )
+from handoff_ros.periodic import PeriodicThread
 from handoff_ros.runtime import introspect, refuse, spin_node
 
 PARAMETERS = [
@@ -213,14 +214,19 @@ class JacoSimDriverNode(Node):
             self._on_monitor,
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
-        self.create_timer(
-            1.0 / p["joint_state_rate"], self._publish_states, MutuallyExclusiveCallbackGroup()
+        self._state_msgs: dict[str, JointState] = {}  # the streams' messages, refilled
+        self._pose_msg = PoseStamped()
+        # both streams publish from one thread of their own: executor timers at 100 Hz
+        # cost the node a wait-set rebuild per period (handoff_ros.periodic)
+        self._streams = PeriodicThread(
+            self,
+            "streams",
+            [
+                (1.0 / p["joint_state_rate"], self._publish_states),
+                (1.0 / p["object_pose_rate"], self._publish_object_pose),
+            ],
         )
-        self.create_timer(
-            1.0 / p["object_pose_rate"],
-            self._publish_object_pose,
-            MutuallyExclusiveCallbackGroup(),
-        )
+        self._streams.start()
         self.get_logger().info(
             f"simulating {arms} of scene {self._scene.name!r} at {1.0 / params.time_step:.0f} Hz "
             f"({'real time' if p['real_time'] else 'as fast as possible'}, "
@@ -228,7 +234,8 @@ class JacoSimDriverNode(Node):
         )
 
     def shutdown(self) -> None:
-        """Stop the simulation thread."""
+        """Stop the publishing thread and the simulation thread."""
+        self._streams.stop()
         self._driver.stop()
 
     def _stamp(self):
@@ -257,14 +264,18 @@ class JacoSimDriverNode(Node):
     def _publish_object_pose(self) -> None:
         pose = self._driver.object_pose()
         if pose is not None:
-            self._object_pose.publish(sim_conversions.object_pose_msg(pose[1], self._stamp()))
+            msg = sim_conversions.fill_object_pose(self._pose_msg, pose[1], self._stamp())
+            self._object_pose.publish(msg)
 
     def _publish_states(self) -> None:
         stamp = self._stamp()
         for arm, pub in self._states.items():
             snapshot = self._driver.joint_states(arm)
             if snapshot is not None:
-                pub.publish(conversions.joint_state_msg(snapshot, stamp))
+                msg = self._state_msgs.get(arm)
+                if msg is None:
+                    msg = self._state_msgs[arm] = JointState()
+                pub.publish(conversions.fill_joint_state(msg, snapshot, stamp))
 
     def _on_trajectory(self, arm: str, msg: JointTrajectory) -> None:
         if not msg.points:  # the ROS convention: an empty trajectory stops the arm

@@ -143,3 +143,25 @@ def test_monitor_requests_and_topic_messages():
     )
     assert event.begin and event.sim_time == 4.5 and event.phase == "receiver_grasp"
     assert event.pairs == ["hander/a vs receiver/b"] and event.header.frame_id == "world"
+
+
+def test_a_refilled_stream_message_equals_a_new_one():
+    from geometry_msgs.msg import PoseStamped
+    from sensor_msgs.msg import JointState
+
+    from handoff_core.sim.robot import JointStateSnapshot
+    from handoff_ros import conversions
+
+    rng = np.random.default_rng(3)
+    reused_state, reused_pose = JointState(), PoseStamped()
+    for k, names in enumerate([NAMES, NAMES, NAMES[:4]]):  # the names change once
+        snap = JointStateSnapshot(names, *rng.normal(size=(3, len(names))))
+        stamp = Time(sec=k, nanosec=17)
+        fresh = conversions.joint_state_msg(snap, stamp)
+        assert conversions.fill_joint_state(reused_state, snap, stamp) == fresh
+        assert list(fresh.name) == names and list(fresh.position) == snap.positions.tolist()
+        X_WO = make_pose(rpy_to_matrix(rng.uniform(-3, 3, 3)), rng.normal(size=3))
+        fresh_pose = sc.object_pose_msg(X_WO, stamp)
+        assert sc.fill_object_pose(reused_pose, X_WO, stamp) == fresh_pose
+        assert fresh_pose.header.frame_id == "world"
+        assert [fresh_pose.pose.position.x, fresh_pose.pose.position.y] == X_WO[:2, 3].tolist()
