@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, ShutdownException
 from rclpy.node import Node
 from rclpy.service_introspection import ServiceIntrospectionState
 from rclpy.signals import SignalHandlerOptions
@@ -15,8 +16,11 @@ from handoff_core.errors import HandoffError
 from handoff_ros.graph import SERVICE_EVENT_QOS
 from handoff_ros.signals import StopSignal
 
-SPIN_PERIOD = 0.1
-"""Seconds between checks for a stop signal while spinning."""
+STOP_POLL = 0.5
+"""Seconds between the main thread's checks that the executor thread is still spinning
+(a stop signal ends its wait at once)."""
+JOIN_TIMEOUT = 10.0
+"""Longest wait [s] for the executor thread to end after the context was shut down."""
 
 
 def spin_node(
@@ -27,13 +31,18 @@ def spin_node(
     The executor has `num_threads` threads, or the node's `executor_threads` attribute
     when it has one (a node with a bounded request queue, `handoff_ros.admission`).
 
-    SIGINT and SIGTERM (:class:`handoff_ros.signals.StopSignal`) and an external
-    shutdown end the spin quietly. The context is shut down first, so that long
-    callbacks watching ``rclpy.ok()`` give up; then the node's optional `shutdown()`
-    method runs and the node is destroyed.
+    The executor spins on a thread of its own, waking only for work (an executor polled
+    with a timeout rebuilds its wait set in Python at every poll, a share of a core for
+    nothing at rest); the main thread waits for SIGINT or SIGTERM
+    (:class:`handoff_ros.signals.StopSignal`), which interrupt that wait at once, or for
+    the executor to end (an external shutdown; an exception in a callback is re-raised
+    here). The context is shut down first, so that long callbacks watching
+    ``rclpy.ok()`` give up; then the node's optional `shutdown()` method runs and the
+    node is destroyed.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
+    failure: list[BaseException] = []
     with StopSignal() as stop:
         try:
             node = factory()
@@ -42,8 +51,23 @@ def spin_node(
                 num_threads=getattr(node, "executor_threads", num_threads)
             )
             executor.add_node(node)
-            while not stop.is_set() and rclpy.ok():
-                executor.spin_once(timeout_sec=SPIN_PERIOD)
+
+            def spin() -> None:
+                try:
+                    executor.spin()
+                except (ExternalShutdownException, ShutdownException):
+                    pass
+                except BaseException as exc:  # re-raised by the main thread
+                    failure.append(exc)
+
+            spinner = threading.Thread(target=spin, name="executor", daemon=True)
+            spinner.start()
+            while spinner.is_alive() and not stop.wait(STOP_POLL):
+                pass
+            rclpy.try_shutdown()  # wakes the executor: its spin ends
+            spinner.join(JOIN_TIMEOUT)
+            if failure:
+                raise failure[0]
         except ExternalShutdownException:
             pass
         finally:
