@@ -10,6 +10,12 @@ with its receive time (log time) and send time (publish time) through
 Message definitions are looked up under the ``AMENT_PREFIX_PATH`` prefixes (then the
 virtualenv). Relative names in ``topics`` resolve in the node's namespace.
 
+Messages are not handed over one by one by an executor (a Python wait-set rebuild per
+message: the graph's 250 messages a second at rest took a third of a core): the
+subscriptions queue them (depth 1000) and the main thread takes every queued message of
+every topic each ``take_period`` seconds, in the order received, each with the
+middleware's receive time.
+
 On SIGINT or SIGTERM (handoff_ros.signals.StopSignal) it takes what has already arrived,
 closes the bag (summary, footer, final ``metadata.yaml``) and logs the bag path and
 message counts.
@@ -20,10 +26,11 @@ Run: ``ros2 run handoff_bringup recorder --ros-args -p output_dir:=bags`` or
 
 from __future__ import annotations
 
-import functools
+import contextlib
 import importlib
 import re
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from datetime import datetime
@@ -31,7 +38,7 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, ShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
@@ -46,6 +53,7 @@ from rclpy.topic_endpoint_info import TopicEndpointInfo
 from handoff_core.bag.writer import BagError, BagSummary, BagWriter, qos_profile
 from handoff_ros.ament import ament_prefixes, ros_distro
 from handoff_ros.graph import RECORDER_NODE_NAME
+from handoff_ros.latest import TakenByHand
 from handoff_ros.parameters import declared_value
 from handoff_ros.signals import StopSignal
 
@@ -114,6 +122,15 @@ def _describe(node: Node, name: str, default: Any, description: str) -> Any:
     return declared_value(node, name, default, description, read_only=True)
 
 
+def _taken_by_hand(msg: Any) -> None:
+    raise AssertionError("the recorder takes its messages by hand (Recorder.take_all)")
+
+
+def _spin(executor: SingleThreadedExecutor) -> None:
+    with contextlib.suppress(ExternalShutdownException, ShutdownException):
+        executor.spin()
+
+
 class Recorder(Node):
     """The ``handoff_recorder`` node: discovery, subscriptions and the bag writer."""
 
@@ -146,6 +163,14 @@ class Recorder(Node):
             "",
             "Record topics matching this regular expression (re.search), besides 'topics'.",
         )
+        self.take_period = float(
+            _describe(
+                self,
+                "take_period",
+                0.02,
+                "Seconds between takes of the queued messages (up to 1000 per topic).",
+            )
+        )
         self.discovery_period = float(
             _describe(self, "discovery_period", 1.0, "Seconds between topic discovery passes.")
         )
@@ -176,7 +201,9 @@ class Recorder(Node):
         self.lost = 0
         """Messages not written because the bag could not be written (a full disk)."""
         self.write_error: OSError | None = None
-        self._recorded: dict[str, Any] = {}
+        self._recorded: dict[str, tuple[Any, str]] = {}
+        """topic: (subscription, type name)"""
+        self._taken = TakenByHand()
         self._skipped: set[str] = set()
         self._closed = False
         self.get_logger().info(f"Recording to {self.bag_path}")
@@ -226,8 +253,12 @@ class Recorder(Node):
             [profile_dict(p.qos_profile) for p in publishers],
             type_description_hash=type_hash if type_hash.startswith("RIHS") else None,
         )
-        callback = functools.partial(self._on_message, topic, msg_type)
-        self._recorded[topic] = self.create_subscription(cls, topic, callback, qos, raw=True)
+        self._recorded[topic] = (
+            self.create_subscription(
+                cls, topic, _taken_by_hand, qos, raw=True, callback_group=self._taken
+            ),
+            msg_type,
+        )
         self.get_logger().info(
             f"Subscribed to {topic} [{msg_type}] "
             f"({qos.reliability.name.lower()}, {qos.durability.name.lower()})"
@@ -237,10 +268,28 @@ class Recorder(Node):
         self._skipped.add(topic)
         self.get_logger().warning(f"Not recording {topic}: {reason}")
 
-    def _on_message(self, topic: str, msg_type: str, data: bytes, info: dict[str, Any]) -> None:
+    def take_all(self) -> int:
+        """Write every message queued at the subscriptions, in the order received; how many."""
+        batch = []
+        for topic, (subscription, msg_type) in list(self._recorded.items()):
+            handle = subscription.handle
+            with handle:
+                while (taken := handle.take_message(subscription.msg_type, True)) is not None:
+                    data, info = taken
+                    batch.append(
+                        (int(info.get("received_timestamp") or 0), topic, msg_type, data, info)
+                    )
+        batch.sort(key=lambda item: item[0])
+        for received, topic, msg_type, data, info in batch:
+            self._on_message(topic, msg_type, data, info, received)
+        return len(batch)
+
+    def _on_message(
+        self, topic: str, msg_type: str, data: bytes, info: dict[str, Any], received: int = 0
+    ) -> None:
         if self._closed:
             return
-        log_time = self.get_clock().now().nanoseconds
+        log_time = received or self.get_clock().now().nanoseconds
         publish_time = int(info.get("source_timestamp") or 0) or log_time
         if self.write_error is not None:
             self.lost += 1
@@ -257,14 +306,13 @@ class Recorder(Node):
             return
         self.received += 1
 
-    def drain(self, executor: SingleThreadedExecutor, max_seconds: float = 2.0) -> None:
-        """Handle the messages already delivered, until the executor is idle for a while."""
+    def drain(self, max_seconds: float = 2.0) -> None:
+        """Take the messages already delivered, until none came for three passes."""
         deadline = time.monotonic() + max_seconds
         idle_passes = 0
         while idle_passes < 3 and time.monotonic() < deadline:
-            before = self.received
-            executor.spin_once(timeout_sec=0.05)
-            idle_passes = idle_passes + 1 if self.received == before else 0
+            idle_passes = idle_passes + 1 if self.take_all() == 0 else 0
+            time.sleep(0.05)
 
     def close(self) -> BagSummary | None:
         """Stop recording and close the bag; log the bag path and per-topic counts.
@@ -303,17 +351,20 @@ def main(args: list[str] | None = None) -> int:
             rclpy.logging.get_logger(NODE_NAME).error(f"Cannot record: {exc}")
             rclpy.try_shutdown()
             return 1
+        # the executor serves discovery and the parameter services; messages are taken here
         executor = SingleThreadedExecutor()
         executor.add_node(node)
+        spinner = threading.Thread(target=_spin, args=(executor,), name="executor", daemon=True)
+        spinner.start()
         try:
-            while not stop.is_set() and rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)
-            node.drain(executor)
+            while not stop.wait(node.take_period) and rclpy.ok():
+                node.take_all()
+            node.drain()
         finally:
             complete = node.close() is not None
-            executor.remove_node(node)
+            rclpy.try_shutdown()  # ends the executor's spin
+            spinner.join(5.0)
             node.destroy_node()
-            rclpy.try_shutdown()
     return 0 if complete else 1
 
 
