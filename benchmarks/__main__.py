@@ -12,6 +12,8 @@ SECTIONS = (
     "hander",
     "ik",
     "receiver",
+    "graph",
+    "idle",
     "motion",
     "trial",
     "driver",
