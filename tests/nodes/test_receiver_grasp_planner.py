@@ -210,13 +210,18 @@ def test_receiver_stopped_mid_request_fails_within_timeout(tmp_path, ros_node):
         )
         wait_for_service(ros_node, plan_client, 60.0, hander)
         wait_for_service(ros_node, eval_client, 60.0, receiver)
+        # a short plan first: the hander itself has discovered the receiver (our client
+        # seeing the service says nothing of the hander's process, which waits 2 s)
+        warm = call(ros_node, plan_client, pairs_request("cube", k_h=1, k_r=1), timeout=120.0)
+        assert warm.success, warm.message
+        started = receiver.log().count("n_r=")  # the warm plan's evaluation
         request = pairs_request("cube", k_h=2, k_r=2)
         request.n_receiver = 2_000_000  # long enough to be killed while evaluating
         future = plan_client.call_async(request)
         deadline = time.monotonic() + 60.0
         import rclpy
 
-        while "n_r=" not in receiver.log() and time.monotonic() < deadline:
+        while receiver.log().count("n_r=") <= started and time.monotonic() < deadline:
             rclpy.spin_once(ros_node, timeout_sec=0.2)
         receiver.stop()
         killed = time.monotonic()
