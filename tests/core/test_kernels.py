@@ -166,6 +166,18 @@ def _without_culling(args: tuple) -> tuple:
     return (*args[:7], np.full_like(args[7], 1e3), *args[8:])
 
 
+def _assert_culling_keeps_verdicts(collisions, model, space, rng) -> None:
+    """`collisions` (a compiled test taking `model.fused_args()[2]`) on 1,500 random grasps
+    pushed out by 0.8-1.8x: mixed verdicts, and the same with no link culled."""
+    X_OG, _, q = model.grasps(space.random(1500, rng))
+    X_OG[:, :3, 3] *= rng.uniform(0.8, 1.8, (len(X_OG), 1))
+    X_OG = np.ascontiguousarray(X_OG)
+    args = model.fused_args()[2]
+    verdict = collisions(X_OG, q, *_without_culling(args))
+    assert 0.1 < verdict.mean() < 0.9
+    np.testing.assert_array_equal(collisions(X_OG, q, *args), verdict)
+
+
 def test_link_culling_never_changes_a_verdict_on_a_mesh_or_a_sphere(scene_planner):
     """The compiled tests skip links by the bounding spheres and by the voxel field's
     and the sphere's distance (`ball_outside`); with no link skipped they give the same
@@ -178,25 +190,12 @@ def test_link_culling_never_changes_a_verdict_on_a_mesh_or_a_sphere(scene_planne
     rng = np.random.default_rng(5)
     for obj in (_ellipsoid(), load_object("sphere")):
         space, models = _models(scene, planner, obj)
-        fast = models["compiled"]
-        X_OG, _, q = fast.grasps(space.random(1500, rng))
-        X_OG[:, :3, 3] *= rng.uniform(0.8, 1.8, (len(X_OG), 1))
-        X_OG = np.ascontiguousarray(X_OG)
-        args = fast.fused_args()[2]
-        verdict = kernels.collisions(X_OG, q, *_without_culling(args))
-        assert 0.1 < verdict.mean() < 0.9
-        np.testing.assert_array_equal(kernels.collisions(X_OG, q, *args), verdict)
+        _assert_culling_keeps_verdicts(kernels.collisions, models["compiled"], space, rng)
         top = float(obj.half_extents[2]) + 0.02
         X_OGh = make_pose(np.diag([1.0, -1.0, -1.0]), np.array([0.0, 0.0, top]))
         hander = HanderObstacle(gripper, X_OGh, gripper.q_open)
         receiver = _receiver_models(obj, gripper, space, hander)["compiled"]
-        X_OG, _, q = receiver.grasps(space.random(1500, rng))
-        X_OG[:, :3, 3] *= rng.uniform(0.8, 1.8, (len(X_OG), 1))
-        X_OG = np.ascontiguousarray(X_OG)
-        args = receiver.fused_args()[2]
-        verdict = pair_kernels.receiver_collisions(X_OG, q, *_without_culling(args))
-        assert 0.1 < verdict.mean() < 0.9
-        np.testing.assert_array_equal(pair_kernels.receiver_collisions(X_OG, q, *args), verdict)
+        _assert_culling_keeps_verdicts(pair_kernels.receiver_collisions, receiver, space, rng)
 
 
 def test_compiled_costs_without_the_optional_terms(scene_planner):

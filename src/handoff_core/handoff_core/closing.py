@@ -296,14 +296,13 @@ class FingerCloser:
         touched = self._touched(obj)
         if not isinstance(touched, GraspObject):
             return self._penetrations(obj, poses, q) > self.params.tolerance
-        cols, indptr, rows, vals, starts, p_L, p_LB, r_LB = self._pose_table
         return closing_kernels.deep_poses(
             np.array(poses, dtype=np.float64).reshape(-1, 4, 4),
             np.ascontiguousarray(q, dtype=np.float64),
-            cols, indptr, rows, vals, starts, p_L, p_LB, r_LB,
+            *self._pose_table,
             *touched.near_query_args(),
             float(self.params.tolerance),
-        )  # fmt: skip
+        )
 
     def _penetrations(
         self, obj: GraspObject, poses: Sequence[np.ndarray], q: np.ndarray

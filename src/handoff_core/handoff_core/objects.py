@@ -615,12 +615,12 @@ class _Sphere(_Shape):
 
 
 _PRIMITIVE_SHAPES = (_Box, _Prism, _Sphere)
+"""The shapes answered analytically (`GraspObject.closest_points`: compiled)."""
 _NO_MESH_TABLES = (
     *(np.zeros((0, 3)) for _ in range(3)), np.zeros((0, 7, 3)), np.zeros((0, 3)), np.zeros(0),
     np.zeros((0, 3)), np.zeros(0),
 )  # fmt: skip
 """`_MeshField.tables`' types, empty: a primitive's placeholder in `near_query_args`."""
-"""The shapes answered analytically (`GraspObject.closest_points`: compiled)."""
 
 
 class VertexGrid:
