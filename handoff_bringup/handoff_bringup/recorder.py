@@ -26,11 +26,9 @@ Run: ``ros2 run handoff_bringup recorder --ros-args -p output_dir:=bags`` or
 
 from __future__ import annotations
 
-import contextlib
 import importlib
 import re
 import sys
-import threading
 import time
 from collections.abc import Sequence
 from datetime import datetime
@@ -38,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, ShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
@@ -53,8 +51,9 @@ from rclpy.topic_endpoint_info import TopicEndpointInfo
 from handoff_core.bag.writer import BagError, BagSummary, BagWriter, qos_profile
 from handoff_ros.ament import ament_prefixes, ros_distro
 from handoff_ros.graph import RECORDER_NODE_NAME
-from handoff_ros.latest import TakenByHand
+from handoff_ros.latest import take_queued, taken_subscription
 from handoff_ros.parameters import declared_value
+from handoff_ros.runtime import spin_in_thread
 from handoff_ros.signals import StopSignal
 
 NODE_NAME = RECORDER_NODE_NAME
@@ -120,15 +119,6 @@ def subscription_qos(publishers: Sequence[TopicEndpointInfo]) -> QoSProfile:
 def _describe(node: Node, name: str, default: Any, description: str) -> Any:
     """Declare a read-only parameter with a description; return its value."""
     return declared_value(node, name, default, description, read_only=True)
-
-
-def _taken_by_hand(msg: Any) -> None:
-    raise AssertionError("the recorder takes its messages by hand (Recorder.take_all)")
-
-
-def _spin(executor: SingleThreadedExecutor) -> None:
-    with contextlib.suppress(ExternalShutdownException, ShutdownException):
-        executor.spin()
 
 
 class Recorder(Node):
@@ -203,7 +193,6 @@ class Recorder(Node):
         self.write_error: OSError | None = None
         self._recorded: dict[str, tuple[Any, str]] = {}
         """topic: (subscription, type name)"""
-        self._taken = TakenByHand()
         self._skipped: set[str] = set()
         self._closed = False
         self.get_logger().info(f"Recording to {self.bag_path}")
@@ -253,12 +242,7 @@ class Recorder(Node):
             [profile_dict(p.qos_profile) for p in publishers],
             type_description_hash=type_hash if type_hash.startswith("RIHS") else None,
         )
-        self._recorded[topic] = (
-            self.create_subscription(
-                cls, topic, _taken_by_hand, qos, raw=True, callback_group=self._taken
-            ),
-            msg_type,
-        )
+        self._recorded[topic] = (taken_subscription(self, cls, topic, qos, raw=True), msg_type)
         self.get_logger().info(
             f"Subscribed to {topic} [{msg_type}] "
             f"({qos.reliability.name.lower()}, {qos.durability.name.lower()})"
@@ -272,13 +256,9 @@ class Recorder(Node):
         """Write every message queued at the subscriptions, in the order received; how many."""
         batch = []
         for topic, (subscription, msg_type) in list(self._recorded.items()):
-            handle = subscription.handle
-            with handle:
-                while (taken := handle.take_message(subscription.msg_type, True)) is not None:
-                    data, info = taken
-                    batch.append(
-                        (int(info.get("received_timestamp") or 0), topic, msg_type, data, info)
-                    )
+            for data, info in take_queued(subscription):
+                received = int(info.get("received_timestamp") or 0)
+                batch.append((received, topic, msg_type, data, info))
         batch.sort(key=lambda item: item[0])
         for received, topic, msg_type, data, info in batch:
             self._on_message(topic, msg_type, data, info, received)
@@ -354,12 +334,13 @@ def main(args: list[str] | None = None) -> int:
         # the executor serves discovery and the parameter services; messages are taken here
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        spinner = threading.Thread(target=_spin, args=(executor,), name="executor", daemon=True)
-        spinner.start()
+        spinner, failure = spin_in_thread(executor)
         try:
-            while not stop.wait(node.take_period) and rclpy.ok():
+            while spinner.is_alive() and not stop.wait(node.take_period) and rclpy.ok():
                 node.take_all()
             node.drain()
+            if failure:  # a discovery pass raised: the bag is still closed below
+                raise failure[0]
         finally:
             complete = node.close() is not None
             rclpy.try_shutdown()  # ends the executor's spin

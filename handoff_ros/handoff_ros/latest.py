@@ -12,11 +12,12 @@ the middleware queued (at most the QoS depth) and keeps the newest.
 from __future__ import annotations
 
 import threading
-from typing import Generic, TypeVar
+from typing import Any, Generic, TypeVar
 
 from rclpy.callback_groups import CallbackGroup
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
+from rclpy.subscription import Subscription
 
 MessageT = TypeVar("MessageT")
 
@@ -35,16 +36,35 @@ class TakenByHand(CallbackGroup):
 
 
 def _never_called(msg) -> None:
-    raise AssertionError("a LatestMessage subscription is taken by hand, not executed")
+    raise AssertionError("a subscription taken by hand was executed")
+
+
+def taken_subscription(
+    node: Node, msg_type: type, topic: str, qos: QoSProfile, raw: bool = False
+) -> Subscription:
+    """A subscription of `node` in a `TakenByHand` group: read it with `take_queued`."""
+    return node.create_subscription(
+        msg_type, topic, _never_called, qos, callback_group=TakenByHand(), raw=raw
+    )
+
+
+def take_queued(subscription: Subscription) -> list[tuple[Any, dict[str, Any]]]:
+    """Every message the middleware queued at `subscription`, oldest first, each with its
+    message info (``source_timestamp``, ``received_timestamp`` [ns])."""
+    taken = []
+    with subscription.handle:
+        while (
+            item := subscription.handle.take_message(subscription.msg_type, subscription.raw)
+        ) is not None:
+            taken.append(item)
+    return taken
 
 
 class LatestMessage(Generic[MessageT]):
     """The newest message on `topic` (None until one arrived), taken on demand."""
 
     def __init__(self, node: Node, msg_type: type[MessageT], topic: str, qos: QoSProfile):
-        self._subscription = node.create_subscription(
-            msg_type, topic, _never_called, qos, callback_group=TakenByHand()
-        )
+        self._subscription = taken_subscription(node, msg_type, topic, qos)
         self._lock = threading.Lock()
         self._latest: MessageT | None = None
         self.received = 0
@@ -56,9 +76,9 @@ class LatestMessage(Generic[MessageT]):
 
     def get(self) -> MessageT | None:
         """The newest message received so far (thread-safe)."""
-        sub = self._subscription
-        with self._lock, sub.handle:
-            while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
-                self._latest = taken[0]
-                self.received += 1
+        with self._lock:
+            taken = take_queued(self._subscription)
+            if taken:
+                self._latest = taken[-1][0]
+                self.received += len(taken)
             return self._latest

@@ -7,7 +7,12 @@ import time
 from collections.abc import Callable
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, ShutdownException
+from rclpy.executors import (
+    Executor,
+    ExternalShutdownException,
+    MultiThreadedExecutor,
+    ShutdownException,
+)
 from rclpy.node import Node
 from rclpy.service_introspection import ServiceIntrospectionState
 from rclpy.signals import SignalHandlerOptions
@@ -21,6 +26,25 @@ STOP_POLL = 0.5
 (a stop signal ends its wait at once)."""
 JOIN_TIMEOUT = 10.0
 """Longest wait [s] for the executor thread to end after the context was shut down."""
+
+
+def spin_in_thread(executor: Executor) -> tuple[threading.Thread, list[BaseException]]:
+    """Start `executor.spin()` on a daemon thread named "executor"; the thread and the
+    list that receives the exception it ended on (a context shut down ends it quietly),
+    for the caller's thread to re-raise."""
+    failure: list[BaseException] = []
+
+    def spin() -> None:
+        try:
+            executor.spin()
+        except (ExternalShutdownException, ShutdownException):
+            pass
+        except BaseException as exc:
+            failure.append(exc)
+
+    thread = threading.Thread(target=spin, name="executor", daemon=True)
+    thread.start()
+    return thread, failure
 
 
 def spin_node(
@@ -42,7 +66,6 @@ def spin_node(
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
-    failure: list[BaseException] = []
     with StopSignal() as stop:
         try:
             node = factory()
@@ -51,17 +74,7 @@ def spin_node(
                 num_threads=getattr(node, "executor_threads", num_threads)
             )
             executor.add_node(node)
-
-            def spin() -> None:
-                try:
-                    executor.spin()
-                except (ExternalShutdownException, ShutdownException):
-                    pass
-                except BaseException as exc:  # re-raised by the main thread
-                    failure.append(exc)
-
-            spinner = threading.Thread(target=spin, name="executor", daemon=True)
-            spinner.start()
+            spinner, failure = spin_in_thread(executor)
             while spinner.is_alive() and not stop.wait(STOP_POLL):
                 pass
             rclpy.try_shutdown()  # wakes the executor: its spin ends
