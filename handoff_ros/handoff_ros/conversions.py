@@ -43,6 +43,7 @@ from handoff_msgs.msg import (
     RankedGrasps,
 )
 from handoff_msgs.srv import EvaluateReceiverGrasps, PlanHandoff
+from handoff_ros.serialized import SerializedStream
 
 if TYPE_CHECKING:  # the simulator's types, without importing PyBullet at run time
     from handoff_core.algorithm1 import ReceiverJob
@@ -398,21 +399,28 @@ def joint_positions(msg: JointState, joint_names: Sequence[str]) -> np.ndarray |
 
 def joint_state_msg(snapshot: JointStateSnapshot, stamp: Time) -> JointState:
     """sensor_msgs/JointState of a simulator snapshot: rad, rad/s, N m."""
-    return fill_joint_state(JointState(), snapshot, stamp)
-
-
-def fill_joint_state(msg: JointState, snapshot: JointStateSnapshot, stamp: Time) -> JointState:
-    """`joint_state_msg` written into `msg` (a stream reuses one message per period; the
-    names are set only when they change) and returned."""
+    msg = JointState()
     msg.header.stamp = stamp
-    names = list(snapshot.names)
-    if msg.name != names:
-        msg.name = names
+    msg.name = list(snapshot.names)
     # array('d') is what the message stores: its setter takes one without a per-item check
     msg.position = array("d", np.asarray(snapshot.positions, dtype=float).tolist())
     msg.velocity = array("d", np.asarray(snapshot.velocities, dtype=float).tolist())
     msg.effort = array("d", np.asarray(snapshot.efforts, dtype=float).tolist())
     return msg
+
+
+def joint_state_stream(names: Sequence[str]) -> SerializedStream:
+    """`joint_state_msg` of joints `names`, kept serialized: `fill(stamp_ns, (positions,
+    velocities, efforts))` gives its bytes (a stream's period, without a conversion)."""
+    from handoff_core.sim.robot import JointStateSnapshot
+
+    names = list(names)
+
+    def make(sec: int, nanosec: int, blocks: Sequence[np.ndarray]) -> JointState:
+        stamp = Time(sec=sec, nanosec=nanosec)
+        return joint_state_msg(JointStateSnapshot(names, *blocks), stamp)
+
+    return SerializedStream(make, [len(names)] * 3)
 
 
 # --------------------------------------------------------------------------- simulated driver

@@ -31,6 +31,7 @@ from handoff_msgs.msg import ArmSnapshot, ContactEvent
 from handoff_msgs.msg import PhaseStats as PhaseStatsMsg
 from handoff_msgs.srv import ExecuteTrajectory, GripperCommand, SimMonitor
 from handoff_ros.conversions import matrix_to_pose, pose_to_matrix, trajectory_from_msg
+from handoff_ros.serialized import SerializedStream
 
 LIMIT_TOLERANCE = 0.02
 """Slack [rad] on the finger joint limits of a SHAPE / RELEASE target: a squeezed object
@@ -293,18 +294,31 @@ def snapshot_from_response(response: SimMonitor.Response) -> WorldSnapshot:
 
 def object_pose_msg(X_WO: np.ndarray, stamp: Time) -> PoseStamped:
     """geometry_msgs/PoseStamped of the object's pose X_WO in the world frame."""
-    return fill_object_pose(PoseStamped(), X_WO, stamp)
+    return _pose_stamped(stamp, pose_block(X_WO))
 
 
-def fill_object_pose(msg: PoseStamped, X_WO: np.ndarray, stamp: Time) -> PoseStamped:
-    """`object_pose_msg` written into `msg` (a stream reuses one message per period)."""
+def object_pose_stream() -> SerializedStream:
+    """`object_pose_msg`, kept serialized: `fill(stamp_ns, (pose_block(X_WO),))` gives its
+    bytes (a stream's period, without a conversion)."""
+
+    def make(sec: int, nanosec: int, blocks: Sequence[np.ndarray]) -> PoseStamped:
+        return _pose_stamped(Time(sec=sec, nanosec=nanosec), blocks[0])
+
+    return SerializedStream(make, [7])
+
+
+def pose_block(X_WO: np.ndarray) -> np.ndarray:
+    """(7,) p_WO [m] then the quaternion (x, y, z, w) of R_WO: a Pose's float64 fields."""
+    return np.concatenate((X_WO[:3, 3], matrix_to_quat(X_WO[:3, :3])))
+
+
+def _pose_stamped(stamp: Time, p_and_q: np.ndarray) -> PoseStamped:
+    msg = PoseStamped()
     msg.header.stamp = stamp
     msg.header.frame_id = WORLD_FRAME
     position, orientation = msg.pose.position, msg.pose.orientation
-    position.x, position.y, position.z = X_WO[:3, 3].tolist()
-    orientation.x, orientation.y, orientation.z, orientation.w = matrix_to_quat(
-        X_WO[:3, :3]
-    ).tolist()
+    position.x, position.y, position.z = p_and_q[:3].tolist()
+    orientation.x, orientation.y, orientation.z, orientation.w = p_and_q[3:].tolist()
     return msg
 
 

@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 
 from geometry_msgs.msg import PoseStamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -61,6 +62,7 @@ from handoff_core.sim.driver import (
     finger_message,
 )
 from handoff_core.sim.gripper import GripperParams
+from handoff_core.sim.robot import JointStateSnapshot
 from handoff_core.sim.tasks import FingerTask, ReleaseTask, SimTask
 from handoff_core.sim.world import SimParams, SimWorld
 from handoff_msgs.msg import ContactEvent, ExecutionResult
@@ -76,6 +78,7 @@ from handoff_ros.parameters import (
 )
 from handoff_ros.periodic import PeriodicThread
 from handoff_ros.runtime import introspect, refuse, spin_node
+from handoff_ros.serialized import SerializedStream
 
 PARAMETERS = [
     ParameterSpec("scene", "scenes/handoff.yaml", "Scene file (relative to the config dir)."),
@@ -214,10 +217,14 @@ class JacoSimDriverNode(Node):
             self._on_monitor,
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
-        self._state_msgs: dict[str, JointState] = {}  # the streams' messages, refilled
-        self._pose_msg = PoseStamped()
-        # both streams publish from one thread of their own: executor timers at 100 Hz
+        # the streams' messages, kept serialized and refilled (handoff_ros.serialized):
+        # {arm: (its last snapshot, its stream)}; at rest the driver keeps its snapshots.
+        # Both streams publish from one thread of their own: executor timers at 100 Hz
         # cost the node a wait-set rebuild per period (handoff_ros.periodic)
+        self._state_streams: dict[str, tuple[JointStateSnapshot, SerializedStream]] = {}
+        self._pose_stream = sim_conversions.object_pose_stream()
+        self._last_pose = None
+        self._sim_time_active, self._sim_time_checked = False, -math.inf
         self._streams = PeriodicThread(
             self,
             "streams",
@@ -261,21 +268,35 @@ class JacoSimDriverNode(Node):
             f"{change.phase!r}: {', '.join(change.pairs[:3])}"
         )
 
+    def _stamp_ns(self) -> int:
+        """The node clock's time [ns]: the system time unless ROS time is overridden (the
+        same value as `now()` without its objects; the override is read once a second)."""
+        now = time.monotonic()
+        if now >= self._sim_time_checked + 1.0:
+            self._sim_time_active = self.get_clock().ros_time_is_active
+            self._sim_time_checked = now
+        return self.get_clock().now().nanoseconds if self._sim_time_active else time.time_ns()
+
     def _publish_object_pose(self) -> None:
         pose = self._driver.object_pose()
         if pose is not None:
-            msg = sim_conversions.fill_object_pose(self._pose_msg, pose[1], self._stamp())
-            self._object_pose.publish(msg)
+            # at rest the driver keeps its snapshot: restamp the bytes, skip the pose math
+            block = None if pose is self._last_pose else (sim_conversions.pose_block(pose[1]),)
+            self._last_pose = pose
+            self._object_pose.publish(self._pose_stream.fill(self._stamp_ns(), block))
 
     def _publish_states(self) -> None:
-        stamp = self._stamp()
+        stamp_ns = self._stamp_ns()
         for arm, pub in self._states.items():
             snapshot = self._driver.joint_states(arm)
-            if snapshot is not None:
-                msg = self._state_msgs.get(arm)
-                if msg is None:
-                    msg = self._state_msgs[arm] = JointState()
-                pub.publish(conversions.fill_joint_state(msg, snapshot, stamp))
+            if snapshot is None:
+                continue
+            last, stream = self._state_streams.get(arm, (None, None))
+            if stream is None or last.names != snapshot.names:
+                stream, last = conversions.joint_state_stream(snapshot.names), None
+            blocks = (snapshot.positions, snapshot.velocities, snapshot.efforts)
+            self._state_streams[arm] = (snapshot, stream)
+            pub.publish(stream.fill(stamp_ns, None if snapshot is last else blocks))
 
     def _on_trajectory(self, arm: str, msg: JointTrajectory) -> None:
         if not msg.points:  # the ROS convention: an empty trajectory stops the arm

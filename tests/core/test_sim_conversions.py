@@ -145,23 +145,54 @@ def test_monitor_requests_and_topic_messages():
     assert event.pairs == ["hander/a vs receiver/b"] and event.header.frame_id == "world"
 
 
-def test_a_refilled_stream_message_equals_a_new_one():
+def test_a_serialized_stream_reads_back_as_the_message_of_the_same_values():
     from geometry_msgs.msg import PoseStamped
+    from rclpy.serialization import deserialize_message, serialize_message
     from sensor_msgs.msg import JointState
 
     from handoff_core.sim.robot import JointStateSnapshot
     from handoff_ros import conversions
 
     rng = np.random.default_rng(3)
-    reused_state, reused_pose = JointState(), PoseStamped()
-    for k, names in enumerate([NAMES, NAMES, NAMES[:4]]):  # the names change once
-        snap = JointStateSnapshot(names, *rng.normal(size=(3, len(names))))
-        stamp = Time(sec=k, nanosec=17)
-        fresh = conversions.joint_state_msg(snap, stamp)
-        assert conversions.fill_joint_state(reused_state, snap, stamp) == fresh
-        assert list(fresh.name) == names and list(fresh.position) == snap.positions.tolist()
-        X_WO = make_pose(rpy_to_matrix(rng.uniform(-3, 3, 3)), rng.normal(size=3))
-        fresh_pose = sc.object_pose_msg(X_WO, stamp)
-        assert sc.fill_object_pose(reused_pose, X_WO, stamp) == fresh_pose
-        assert fresh_pose.header.frame_id == "world"
-        assert [fresh_pose.pose.position.x, fresh_pose.pose.position.y] == X_WO[:2, 3].tolist()
+    for names in (NAMES, NAMES[:4], ["a"]):
+        states = conversions.joint_state_stream(names)
+        poses = sc.object_pose_stream()
+        for _ in range(5):  # refilled: each fill stands alone
+            snap = JointStateSnapshot(names, *rng.normal(size=(3, len(names))))
+            stamp_ns = int(rng.integers(0, 2**31 * 10**9))
+            stamp = Time(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9)
+            data = states.fill(stamp_ns, (snap.positions, snap.velocities, snap.efforts))
+            # the same message (bytes differ only in the serializer's unwritten padding)
+            msg = deserialize_message(data, JointState)
+            assert msg == conversions.joint_state_msg(snap, stamp)
+            assert len(data) == len(serialize_message(msg))
+            assert list(msg.name) == names and list(msg.effort) == snap.efforts.tolist()
+            assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (stamp.sec, stamp.nanosec)
+            X_WO = make_pose(rpy_to_matrix(rng.uniform(-3, 3, 3)), rng.normal(size=3))
+            pose = deserialize_message(poses.fill(stamp_ns, (sc.pose_block(X_WO),)), PoseStamped)
+            assert pose == sc.object_pose_msg(X_WO, stamp) and pose.header.frame_id == "world"
+            assert [pose.pose.position.x, pose.pose.position.y] == X_WO[:2, 3].tolist()
+        # no blocks: the last values, restamped
+        msg = deserialize_message(states.fill(7 * 10**9 + 5, None), JointState)
+        assert msg == conversions.joint_state_msg(snap, Time(sec=7, nanosec=5))
+
+
+def test_a_serialized_stream_refuses_what_it_cannot_place():
+    from handoff_ros.serialized import SerializedStream
+
+    def ignores_its_block(sec, nanosec, blocks):  # the block is not in the bytes
+        return sc._pose_stamped(Time(sec=sec, nanosec=nanosec), np.zeros(7))
+
+    with pytest.raises(ValueError, match="float64 block 0 is not stored once"):
+        SerializedStream(ignores_its_block, [7])
+
+    def no_stamp(sec, nanosec, blocks):
+        return sc._pose_stamped(Time(), blocks[0])
+
+    with pytest.raises(ValueError, match="the stamp is not stored once"):
+        SerializedStream(no_stamp, [7])
+    stream = sc.object_pose_stream()
+    with pytest.raises(ValueError):  # a block of another length
+        stream.fill(0, (np.zeros(6),))
+    with pytest.raises(ValueError):  # a block missing
+        stream.fill(0, ())
