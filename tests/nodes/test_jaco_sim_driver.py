@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import time
 from pathlib import Path
 
@@ -112,6 +113,30 @@ def test_both_arms_publish_joint_states_of_all_their_joints(io):
         assert msg.name[6] == "kg3_thumb_proximal_joint"
         assert len(msg.position) == len(msg.velocity) == len(msg.effort) == 12
         assert np.allclose(msg.position[:6], home, atol=0.01)
+
+
+def test_joint_states_at_rest_are_restamped_at_their_rate(io, ros_node):
+    """At rest the driver republishes its kept snapshot: the same values, a fresh stamp."""
+    stamps: list[float] = []
+    positions: list[list[float]] = []
+
+    def record(msg: JointState) -> None:
+        stamps.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
+        positions.append(list(msg.position))
+
+    sub = ros_node.create_subscription(JointState, "/receiver/joint_states", record, 100)
+    try:
+        start = time.monotonic()
+        io.spin_until(lambda: len(stamps) >= 60, "a second of receiver joint states")
+        elapsed = time.monotonic() - start
+    finally:
+        ros_node.destroy_subscription(sub)
+    assert all(b > a for a, b in itertools.pairwise(stamps)), "stamps must increase"
+    assert abs(stamps[-1] - time.time()) < 1.0  # the system time: no override here
+    assert np.allclose(positions, positions[0], atol=1e-4)  # the receiver stands still
+    # 60 messages at 60 Hz; generous for a loaded machine, yet not a burst or a stall
+    assert 0.3 < elapsed < 10.0
+    assert 1.0 / 120 < (stamps[-1] - stamps[0]) / (len(stamps) - 1) < 1.0 / 20
 
 
 def path_trajectory(names, waypoints, limits: JointLimits):
