@@ -39,6 +39,7 @@ from handoff_core.bag.message_definitions import (
     MessageDefinitionError,
     resolver_for,
 )
+from handoff_core.bag.yaml_text import MetadataText, dump_yaml
 from handoff_core.errors import HandoffError
 
 LOG = logging.getLogger(__name__)
@@ -183,25 +184,6 @@ def normalize_qos_profiles(value: str | Iterable[Mapping[str, Any]] | None) -> l
     return profiles
 
 
-class _Rosbag2Dumper(yaml.SafeDumper):
-    """YAML in yaml-cpp's block style: sequences indented under their key, ``~`` for null."""
-
-    def increase_indent(self, flow: bool = False, indentless: bool = False) -> Any:
-        return super().increase_indent(flow, False)
-
-
-_Rosbag2Dumper.add_representer(
-    type(None), lambda dumper, _: dumper.represent_scalar("tag:yaml.org,2002:null", "~")
-)
-
-
-def dump_yaml(data: Any) -> str:
-    """YAML text of ``data`` in the block style rosbag2 uses (insertion order kept)."""
-    return yaml.dump(
-        data, Dumper=_Rosbag2Dumper, sort_keys=False, default_flow_style=False, allow_unicode=True
-    )
-
-
 def qos_profiles_to_yaml(profiles: Iterable[Mapping[str, Any]]) -> str:
     """The ``offered_qos_profiles`` string of an MCAP channel (``[]`` for no profile)."""
     normalized = normalize_qos_profiles(list(profiles))
@@ -321,6 +303,7 @@ class BagWriter:
         self._pending_bytes = 0
         self._pending_since = 0.0
         self._metadata_dirty = True
+        self._metadata_text = MetadataText()  # metadata.yaml, each topic's part dumped once
         self._closed = False
 
         self._file = open(self.mcap_path, "wb")  # noqa: SIM115 - closed in close()
@@ -592,7 +575,7 @@ class BagWriter:
 
     def _write_metadata_file(self, *, final: bool) -> None:
         """Atomically replace ``metadata.yaml`` (write a temporary file, then rename)."""
-        text = dump_yaml({"rosbag2_bagfile_information": self._metadata(final=final)})
+        text = self._metadata_text.dump(self._metadata(final=final))
         tmp = self.path / ".metadata.yaml.tmp"
         with open(tmp, "w", encoding="utf-8") as handle:
             handle.write(text)
