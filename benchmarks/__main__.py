@@ -14,6 +14,7 @@ SECTIONS = (
     "receiver",
     "graph",
     "idle",
+    "streams",
     "motion",
     "trial",
     "driver",
