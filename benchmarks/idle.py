@@ -10,6 +10,9 @@ jaco_sim_driver publishing both arms' joint states at 100 Hz and the object's po
    its children) each process used in the window over the window's wall time.
 3. Prints each process' median in % of one core and the graph's total, and the
    yardstick before and after. Every bag written goes to a temporary directory.
+
+First, what the recorder does once a second at rest: one rewrite of a metadata.yaml
+(`metadata_rewrite`).
 """
 
 from __future__ import annotations
@@ -71,8 +74,42 @@ def measure(record: bool) -> dict[str, float]:
     return {label: statistics.median(v) for label, v in shares.items()}
 
 
+def metadata_rewrite(n_topics: int = 30, runs: int = 20) -> None:
+    """One rewrite of the recorder's metadata.yaml text: `MetadataText` against one whole
+    dump, for `n_topics` topics (the graph records about 30), median of `runs`."""
+    from handoff_core.bag.writer import BagWriter, qos_profile, qos_profiles_to_yaml
+    from handoff_core.bag.yaml_text import ROOT, MetadataText, dump_yaml
+
+    with tempfile.TemporaryDirectory(prefix="idle-benchmark-") as tmp:
+        bag = BagWriter(Path(tmp) / "bag")
+        try:
+            qos = qos_profiles_to_yaml([qos_profile()])
+            for i in range(n_topics):
+                bag.add_topic(f"/handoff/topic_{i}", "sensor_msgs/msg/JointState", qos)
+                bag.write(f"/handoff/topic_{i}", "sensor_msgs/msg/JointState", b"x" * 100, i)
+            bag.flush()
+            info = bag._metadata(final=False)
+        finally:
+            bag.close()
+    text = MetadataText()
+    text.dump(info)  # its first dump keeps the topics' text
+    for name, dump in (
+        ("one whole dump", lambda: dump_yaml({ROOT: info})),
+        ("MetadataText", lambda: text.dump(info)),
+    ):
+        times = []
+        for _ in range(runs):
+            start = time.perf_counter()
+            dump()
+            times.append(time.perf_counter() - start)
+        print(
+            f"  metadata.yaml of {n_topics} topics, {name}: {1e3 * statistics.median(times):.1f} ms"
+        )
+
+
 def main() -> None:
     print_yardstick()
+    metadata_rewrite()
     print(
         f"the handoff graph at rest, {WARM_UP:.0f} s after it was ready: median of {WINDOWS} "
         f"windows of {WINDOW:.0f} s, % of one core; target: {SIMULATOR} under "

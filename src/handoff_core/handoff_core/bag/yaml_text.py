@@ -1,9 +1,9 @@
 """The YAML text of a bag's metadata, in the block style rosbag2 (yaml-cpp) writes.
 
 `dump_yaml` is PyYAML's pure-Python emitter (its C emitter cannot indent sequences
-under their key, as yaml-cpp does). That emitter is slow: ``metadata.yaml`` of a
-recording of the handoff graph's 30 topics took 27 ms to dump, and the recorder
-rewrites it every second, a quarter of its CPU at rest. Nearly all of that text is the
+under their key, as yaml-cpp does). That emitter is slow: ``metadata.yaml`` of 30
+topics (about the handoff graph's) took 26 ms to dump, and the recorder rewrites it
+every second, a quarter of its CPU at rest. Nearly all of that text is the
 topics' ``topic_metadata`` (name, type, QoS profiles, hash), which never changes once
 a topic is recorded. `MetadataText` dumps each topic's once and the rest of the
 document every time, and gives the same text as `dump_yaml` (tests/bag).
