@@ -58,10 +58,11 @@ class SerializedStream:
             expected
         ):
             raise ValueError("the refilled bytes do not read back as the same message")
+        self.fill(0, [np.zeros(n) for n in block_sizes])  # nothing of the check left behind
 
     def fill(self, stamp_ns: int, blocks: Sequence[np.ndarray] | None) -> bytes:
         """The message's bytes with stamp `stamp_ns` [ns since the epoch] and `blocks`
-        (None: the values of the last fill, restamped)."""
+        (None: the values of the last fill, restamped; zeros before the first)."""
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
         _STAMP.pack_into(self._buffer, self._stamp_offset, sec, nanosec)
         if blocks is not None:

@@ -157,6 +157,8 @@ def test_a_serialized_stream_reads_back_as_the_message_of_the_same_values():
     for names in (NAMES, NAMES[:4], ["a"]):
         states = conversions.joint_state_stream(names)
         poses = sc.object_pose_stream()
+        fresh = deserialize_message(states.fill(0, None), JointState)  # zeros before a fill
+        assert list(fresh.name) == names and not any(fresh.position) and not any(fresh.effort)
         for _ in range(5):  # refilled: each fill stands alone
             snap = JointStateSnapshot(names, *rng.normal(size=(3, len(names))))
             stamp_ns = int(rng.integers(0, 2**31 * 10**9))
