@@ -11,6 +11,7 @@ document every time, and gives the same text as `dump_yaml` (tests/bag).
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 import yaml
@@ -83,7 +84,7 @@ class MetadataText:
         if len(lines) < 4 or not lines[2].rstrip("\n").endswith("- topic_metadata:"):
             raise ValueError(f"unexpected YAML for the topic_metadata of {name}: {lines[:3]}")
         fragment = "".join(lines[3:])
-        self._fragments[name] = (_copy(topic_metadata), fragment)
+        self._fragments[name] = (copy.deepcopy(topic_metadata), fragment)
         return fragment
 
 
@@ -93,12 +94,3 @@ def _cacheable(entry: Any) -> bool:
         return False
     meta = entry.get("topic_metadata")
     return isinstance(meta, dict) and bool(meta) and isinstance(meta.get("name"), str)
-
-
-def _copy(value: Any) -> Any:
-    """A deep copy of plain YAML data (dicts, lists, scalars), for the equality check."""
-    if isinstance(value, dict):
-        return {k: _copy(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_copy(v) for v in value]
-    return value
