@@ -119,6 +119,17 @@ def ros_node():
     rclpy.shutdown()
 
 
+def wait_until(predicate: Callable[[], bool], timeout: float, interval: float = 0.01) -> bool:
+    """Poll `predicate` every `interval` [s] until it holds or `timeout` [s] has passed;
+    whether it held (checked once more at the deadline)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(interval)
+    return bool(predicate())
+
+
 def wait_for_service(node, client, timeout: float, process: NodeProcess | None = None) -> None:
     """Wait until `client`'s service is up; fail with the server's log when it is not."""
     deadline = time.monotonic() + timeout

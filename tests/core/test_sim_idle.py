@@ -6,23 +6,17 @@ object stays where it lies, joint states stay available, and a command wakes it.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
+from conftest import wait_until
 from handoff_core.objects import load_object
 from handoff_core.scene import load_scene
 from handoff_core.sim.driver import SimDriver
 
 
-def _wait(predicate, seconds: float = 30.0) -> bool:
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.02)
-    return predicate()
+def _wait(predicate) -> bool:
+    return wait_until(predicate, 30.0, 0.02)
 
 
 @pytest.mark.parametrize("real_time", [False, True])

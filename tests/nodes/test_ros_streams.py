@@ -14,6 +14,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
+from conftest import wait_until
 from handoff_ros.graph import JOINT_STATE_QOS, JOINT_STATE_SUBSCRIPTION_QOS
 from handoff_ros.latest import LatestMessage
 from handoff_ros.periodic import PeriodicThread
@@ -28,13 +29,8 @@ def _state(i: int) -> JointState:
     return msg
 
 
-def _until(predicate, timeout: float = 10.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return False
+def _until(predicate) -> bool:
+    return wait_until(predicate, 10.0, 0.01)
 
 
 @pytest.fixture
