@@ -121,11 +121,27 @@ def test_reach_is_about_0p9_m(arm):
     np.testing.assert_allclose(arm.shoulder, [0.0, 0.0, 0.2755], atol=1e-9)
 
 
-def test_ik_rejects_an_invalid_target(arm):
+@pytest.mark.parametrize("backend", ["numba", "pinocchio"])
+def test_ik_rejects_an_invalid_target(backend):
+    arm = load_arm(URDF, "kg3_palm", backend)
+    mirrored = np.diag([1.0, 1.0, -1.0, 1.0])  # orthonormal, det -1
+    mirrored[:3, 3] = [0.3, 0.0, 0.5]
     with pytest.raises(RobotError, match="rotation"):
         arm.ik(np.diag([2.0, 1.0, 1.0, 1.0]))
+    with pytest.raises(RobotError, match="rotation"):
+        arm.ik(mirrored)
     with pytest.raises(RobotError, match="pose"):
         arm.ik(np.eye(3))
+    not_finite = np.eye(4)
+    not_finite[0, 3] = np.nan
+    with pytest.raises(RobotError, match="finite"):
+        arm.ik(not_finite)
+    X = arm.fk(0.5 * (arm.lower + arm.upper))
+    with pytest.raises(RobotError, match=r"q_seed must have shape \(6,\)"):
+        arm.ik(X, np.zeros(3))
+    with pytest.raises(RobotError, match=r"rest must have shape \(6,\)"):
+        arm.ik(X, rest=np.zeros(7))
+    assert arm.ik(X, restarts=2).success  # the arm still solves after the refusals
 
 
 def test_malformed_urdf_raises_robot_error(tmp_path):

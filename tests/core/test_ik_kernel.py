@@ -103,9 +103,11 @@ def test_solves_take_the_reference_steps(scene, role, rest):
         X = fast.fk(fast.random_configuration(rng))
         if i % 3 == 1:  # moved off: often out of reach or of the wrist's range
             X[:3, 3] += rng.normal(0.0, 0.15, 3)
-        a = fast.ik(X, restarts=3, rng=np.random.default_rng(i), rest=q_rest)
-        b = reference.ik(X, restarts=3, rng=np.random.default_rng(i), rest=q_rest)
+        rng_a, rng_b = np.random.default_rng(i), np.random.default_rng(i)
+        a = fast.ik(X, restarts=3, rng=rng_a, rest=q_rest)
+        b = reference.ik(X, restarts=3, rng=rng_b, rest=q_rest)
         assert (a.success, a.iterations, a.starts) == (b.success, b.iterations, b.starts), i
+        assert rng_a.random() == rng_b.random(), i  # the same draws: the generators agree
         assert np.allclose(a.q, b.q, atol=1e-4), i
         if a.success:
             assert np.allclose(reference.fk(a.q)[:3, 3], X[:3, 3], atol=1e-3)

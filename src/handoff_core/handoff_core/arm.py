@@ -8,10 +8,11 @@ IK is Levenberg-Marquardt on the SE(3) log error e = log(X_BT^-1 X_BG*) (the tip
 error in its own frame), damped with lambda = lambda0 + w |e|^2, steps clamped to the
 joint limits, restarted from random configurations within the limits until it converges
 to `position_tolerance` [m] and `rotation_tolerance` [rad] or the restarts run out.
-Each descent runs compiled (the default: `ik_kernel`, for serial revolute chains, the
-same steps 3-5x faster per query and bit for bit the same in every process) or with
-Pinocchio's calls (`backend="pinocchio"`, the reference); the random starts are drawn
-here for both.
+Each query runs compiled (the default: `ik_kernel.solve_starts`, for serial revolute
+chains: the target's checks, the reach test and every start in one call, the same steps
+bit for bit in every process) or with Pinocchio's calls (`backend="pinocchio"`, the
+reference); both draw the same random starts from the caller's generator, one start
+at a time, and leave it in the same state.
 
 A redundant arm (more joints than the pose's 6, the Panda's 7) resolves its redundancy
 toward a rest posture q_rest when one is given (`ik(..., rest=)`): the descent starts
@@ -23,6 +24,7 @@ pull is spent.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,9 +38,10 @@ from handoff_core.errors import RobotError
 IK_BACKENDS = ("numba", "pinocchio")
 """`ArmModel.backend`: the compiled descent (`ik_kernel`) or the Pinocchio reference."""
 
-_ORTHONORMAL_TOL = 1e-6 + 1e-5 * np.eye(3)
+_ORTHONORMAL_TOL = ik_kernel.ORTHONORMAL_ATOL + ik_kernel.ORTHONORMAL_RTOL * np.eye(3)
 """|R^T R - I| bound of a target's rotation, elementwise: `np.allclose(R.T @ R, I,
 atol=1e-6)` (its default rtol 1e-5) without its per-call overhead."""
+_NOT_ROTATION = "X_BG's rotation part is not a rotation matrix"
 
 
 @dataclass(frozen=True)
@@ -87,6 +90,7 @@ class ArmModel:
         self.velocity_limit = np.array(model.velocityLimit, dtype=float)
         self._rng = np.random.default_rng(0)
         q_mid = self.clip(pin.neutral(model))
+        self._q_neutral = q_mid  # the joints of a failed IK without a seed
         pin.forwardKinematics(model, self.data, q_mid)
         # The reach is measured from the origin of the second joint (the shoulder of a
         # usual arm); any fixed point works for the pre-filter since the reach is the max
@@ -152,34 +156,27 @@ class ArmModel:
         """
         t0 = time.perf_counter()
         X = np.asarray(X_BG, dtype=float)
+        rng = self._rng if rng is None else rng
+        if self.backend == "numba":
+            return self._ik_compiled(
+                X, q_seed, restarts, rng, position_tolerance, rotation_tolerance,
+                max_iterations, rest, t0,
+            )  # fmt: skip
         if X.shape != (4, 4) or not np.all(np.isfinite(X)):
             raise RobotError(f"X_BG must be a finite (4, 4) pose, got shape {X.shape}")
         R = X[:3, :3]
         if not np.all(np.abs(R.T @ R - np.eye(3)) <= _ORTHONORMAL_TOL) or _det3(R) < 0:
-            raise RobotError("X_BG's rotation part is not a rotation matrix")
-        rng = self._rng if rng is None else rng
-        rest = None if rest is None else self.clip(np.asarray(rest, dtype=float))
+            raise RobotError(_NOT_ROTATION)
+        rest = None if rest is None else self.clip(self._joint_vector(rest, "rest"))
         if q_seed is None and rest is not None:
             q_seed = rest
-        q_best = self.clip(np.asarray(q_seed, dtype=float)) if q_seed is not None else None
-        dist = float(np.linalg.norm(X[:3, 3] - self.shoulder))
-        if not self.reachable(X[:3, 3]):
+        q_best = None if q_seed is None else self.clip(self._joint_vector(q_seed, "q_seed"))
+        d = X[:3, 3] - self.shoulder
+        dist = math.sqrt(d @ d)  # `reachable`'s test, np.linalg.norm's sum, without its calls
+        if not dist <= self.reach * 1.01 + 1e-3:
             q0 = q_best if q_best is not None else self.clip(pin.neutral(self.model))
-            return IkResult(
-                False,
-                q0,
-                float("inf"),
-                float("inf"),
-                f"target is {dist:.3f} m from the shoulder, beyond the reach of {self.reach:.3f} m",
-                0,
-                0,
-                time.perf_counter() - t0,
-            )
-        if self.backend == "numba":  # the target as the kernel takes it, pin.SE3's layout
-            oMdes = np.eye(4)
-            oMdes[:3, :3], oMdes[:3, 3] = R, X[:3, 3]
-        else:
-            oMdes = pin.SE3(R.copy(), X[:3, 3].copy())
+            return self._out_of_reach(q0, dist, t0)
+        oMdes = pin.SE3(R.copy(), X[:3, 3].copy())
         best = (np.inf, np.inf, None)
         iters = 0
         for start in range(restarts + 1):
@@ -233,9 +230,72 @@ class ArmModel:
             time.perf_counter() - t0,
         )
 
+    def _ik_compiled(
+        self,
+        X: np.ndarray,
+        q_seed: np.ndarray | None,
+        restarts: int,
+        rng: np.random.Generator,
+        tol_p: float,
+        tol_r: float,
+        max_it: int,
+        rest: np.ndarray | None,
+        t0: float,
+    ) -> IkResult:
+        """`ik` in one `ik_kernel.solve_starts` call: the checks of the target, the reach
+        test and the loop over the starts, drawn from `rng` as the Pinocchio path draws
+        them (the same starts, the same generator state after)."""
+        if X.shape != (4, 4):
+            raise RobotError(f"X_BG must be a finite (4, 4) pose, got shape {X.shape}")
+        use_rest = rest is not None
+        if use_rest:
+            rest = self.clip(self._joint_vector(rest, "rest"))
+            q_seed = rest if q_seed is None else q_seed
+        seeded = q_seed is not None
+        q0 = self._joint_vector(q_seed, "q_seed") if seeded else self._q_neutral
+        c = self.chain
+        outcome, q, pe, re, iters, n_starts, dist = ik_kernel.solve_starts(
+            rng, c.X_PJ, c.axes, c.X_JT, np.ascontiguousarray(X), q0, seeded, restarts,
+            self.lower, self.upper, self.shoulder, self.reach, tol_p, tol_r, max_it,
+            self.LM_STALL, rest if use_rest else q0, use_rest, self.LM_DAMPING0,
+            self.LM_DAMPING, self.LM_MAX_STEP, self.REST_GAIN, self.REST_STEPS,
+        )  # fmt: skip
+        if outcome == ik_kernel.NOT_FINITE:
+            raise RobotError(f"X_BG must be a finite (4, 4) pose, got shape {X.shape}")
+        if outcome == ik_kernel.NOT_ROTATION:
+            raise RobotError(_NOT_ROTATION)
+        if outcome == ik_kernel.OUT_OF_REACH:
+            return self._out_of_reach(q, dist, t0)
+        pe, re = float(pe), float(re)
+        if outcome == ik_kernel.NOT_CONVERGED:
+            reason = (
+                f"no solution within {tol_p} m / {tol_r} rad after {restarts + 1} starts "
+                f"(best {pe:.2e} m, {re:.2e} rad)"
+            )
+        else:
+            reason = "converged" if outcome == ik_kernel.CONVERGED else "converged (polished)"
+        return IkResult(
+            outcome != ik_kernel.NOT_CONVERGED, q, pe, re, reason, int(iters), int(n_starts),
+            time.perf_counter() - t0,
+        )  # fmt: skip
+
+    def _joint_vector(self, q: np.ndarray, name: str) -> np.ndarray:
+        """q as a float (nq,) array [rad]; RobotError for another shape."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.nq,):
+            raise RobotError(f"{name} must have shape ({self.nq},), got {q.shape}")
+        return q
+
+    def _out_of_reach(self, q: np.ndarray, dist: float, t0: float) -> IkResult:
+        """The failed result of a target `dist` [m] from the shoulder, beyond the reach."""
+        reason = f"target is {dist:.3f} m from the shoulder, beyond the reach of {self.reach:.3f} m"
+        return IkResult(
+            False, q, float("inf"), float("inf"), reason, 0, 0, time.perf_counter() - t0
+        )
+
     def _solve(
         self,
-        oMdes: pin.SE3 | np.ndarray,
+        oMdes: pin.SE3,
         q: np.ndarray,
         tol_p: float,
         tol_r: float,
@@ -243,23 +303,10 @@ class ArmModel:
         stall: int | None = None,
         rest: np.ndarray | None = None,
     ) -> tuple[np.ndarray, float, float, int]:
-        """One Levenberg-Marquardt descent from q; returns (q, position err, rotation err, its).
-
-        `oMdes`: the target X_BG*, a `pin.SE3`, or for the compiled descent its (4, 4)
-        homogeneous matrix (C-contiguous).
-        """
+        """One Levenberg-Marquardt descent from q with Pinocchio's calls (the reference of
+        `ik_kernel.solve`); returns (q, position err, rotation err, its). `oMdes`: the
+        target X_BG*."""
         max_stall = self.LM_STALL if stall is None else stall
-        if self.backend == "numba":
-            c = self.chain
-            q, pe, re, it = ik_kernel.solve(
-                c.X_PJ, c.axes, c.X_JT,
-                oMdes if isinstance(oMdes, np.ndarray) else np.ascontiguousarray(oMdes.homogeneous),
-                np.array(q, dtype=float),
-                self.lower, self.upper, tol_p, tol_r, max_it, max_stall,
-                q if rest is None else rest, rest is not None, self.LM_DAMPING0,
-                self.LM_DAMPING, self.LM_MAX_STEP, self.REST_GAIN, self.REST_STEPS,
-            )  # fmt: skip
-            return q, float(pe), float(re), int(it)
         model, data, fid = self.model, self.data, self.tip_id
         eye = np.eye(6)
         prev = np.inf

@@ -1,7 +1,7 @@
 """Compiled inverse kinematics of a serial revolute arm (numba), thesis §3.2.2.
 
 The same Levenberg-Marquardt descent as `arm.ArmModel` does with Pinocchio (its module
-docstring), in one compiled call per start instead of about ten Pinocchio and numpy
+docstring), in one compiled call per query (all its starts) instead of about ten Pinocchio and numpy
 calls per iteration. The chain is read once from the Pinocchio model (`IkChain.from_model`):
 per joint i its placement in its parent X_PJi (4, 4) and its unit axis a_i in its own
 frame, and the tip T's placement X_JnT in the last joint. Then, with every quantity as
@@ -21,9 +21,12 @@ on 3x3 arrays), so a descent's result is a function of its inputs alone, bit for
 same in every process whatever its BLAS threads (tests/core/test_ik_kernel.py runs it in
 two processes), and the loops are cheaper than the calls on these sizes.
 
-`ArmModel` keeps drawing the random starts, so both implementations take the same
-starts from the same generator; tests/core/test_ik_kernel.py checks the pieces against
-Pinocchio (log6, Jlog6, the frame Jacobian) and whole solves against the reference.
+`solve_starts` draws the random starts from the caller's numpy Generator as
+`ArmModel`'s Pinocchio path does (numba's Generator shares its state), so both
+implementations take the same starts; the scratch arrays of a descent are allocated
+once per query (`_workspace`), not in each iteration; tests/core/test_ik_kernel.py
+checks the pieces against Pinocchio (log6, Jlog6, the frame Jacobian) and whole solves
+against the reference.
 
 Lengths in metres, angles in radians.
 """
@@ -94,38 +97,37 @@ def _compose_into(X, Y, Z):
 
 
 @njit(cache=True)
-def _compose(X, Y):
-    """X Y of two rigid transforms (4, 4)."""
-    Z = np.empty((4, 4))
-    _compose_into(X, Y, Z)
-    return Z
-
-
-@njit(cache=True)
-def chain_fk(X_PJ, axes, X_JT, q):
-    """(p_BJ (n, 3) joint origins, w_B (n, 3) joint axes, X_BT (4, 4)) at q (n,).
+def _fk_into(X_PJ, axes, X_JT, q, p, w, X, Y, M, X_BT):
+    """`chain_fk` into p (n, 3), w (n, 3) and X_BT (4, 4); X, Y, M (4, 4) are scratch.
 
     Two 4x4 buffers take turns as the running product (no array per joint)."""
-    n = q.shape[0]
-    p, w = np.zeros((n, 3)), np.zeros((n, 3))
-    X, Y = np.eye(4), np.empty((4, 4))
-    M = np.eye(4)
-    for i in range(n):
+    for r in range(4):
+        for c in range(4):
+            X[r, c] = 1.0 if r == c else 0.0
+            M[r, c] = X[r, c]
+    for i in range(q.shape[0]):
         _compose_into(X, X_PJ[i], Y)
         for r in range(3):
             p[i, r] = Y[r, 3]
             w[i, r] = Y[r, 0] * axes[i, 0] + Y[r, 1] * axes[i, 1] + Y[r, 2] * axes[i, 2]
         _rotation_into(axes[i], q[i], M)
         _compose_into(Y, M, X)
-    return p, w, _compose(X, X_JT)
+    _compose_into(X, X_JT, X_BT)
 
 
 @njit(cache=True)
-def local_jacobian(p, w, X_BT):
-    """The tip's frame Jacobian (6, n) in the tip frame ([linear; angular])."""
-    n = p.shape[0]
-    J = np.zeros((6, n))
-    for i in range(n):
+def chain_fk(X_PJ, axes, X_JT, q):
+    """(p_BJ (n, 3) joint origins, w_B (n, 3) joint axes, X_BT (4, 4)) at q (n,)."""
+    n = q.shape[0]
+    p, w, X_BT = np.zeros((n, 3)), np.zeros((n, 3)), np.empty((4, 4))
+    _fk_into(X_PJ, axes, X_JT, q, p, w, np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4)), X_BT)
+    return p, w, X_BT
+
+
+@njit(cache=True)
+def _local_jacobian_into(p, w, X_BT, J):
+    """`local_jacobian` into J (6, n)."""
+    for i in range(p.shape[0]):
         dx, dy, dz = X_BT[0, 3] - p[i, 0], X_BT[1, 3] - p[i, 1], X_BT[2, 3] - p[i, 2]
         vx = w[i, 1] * dz - w[i, 2] * dy
         vy = w[i, 2] * dx - w[i, 0] * dz
@@ -133,6 +135,13 @@ def local_jacobian(p, w, X_BT):
         for r in range(3):  # R_BT^T v: the columns of R_BT
             J[r, i] = X_BT[0, r] * vx + X_BT[1, r] * vy + X_BT[2, r] * vz
             J[3 + r, i] = X_BT[0, r] * w[i, 0] + X_BT[1, r] * w[i, 1] + X_BT[2, r] * w[i, 2]
+
+
+@njit(cache=True)
+def local_jacobian(p, w, X_BT):
+    """The tip's frame Jacobian (6, n) in the tip frame ([linear; angular])."""
+    J = np.zeros((6, p.shape[0]))
+    _local_jacobian_into(p, w, X_BT, J)
     return J
 
 
@@ -143,28 +152,26 @@ def _dot3(a, b):
 
 
 @njit(cache=True)
-def _mul(A, B):
-    """A B (m, n) of A (m, k) and B (k, n), each entry summed over k in order."""
+def _mul_into(A, B, C):
+    """C = A B (m, n) of A (m, k) and B (k, n), each entry summed over k in order."""
     m, k, n = A.shape[0], A.shape[1], B.shape[1]
-    C = np.empty((m, n))
     for i in range(m):
         for j in range(n):
             s = 0.0
             for r in range(k):
                 s += A[i, r] * B[r, j]
             C[i, j] = s
-    return C
 
 
 @njit(cache=True)
-def _rotation_error(X, X_des):
-    """The angle [rad] of R_BT^T R_BT*, the tip's rotation error."""
-    R = np.empty((3, 3))
+def _rotation_error(X, X_des, R, v):
+    """The angle [rad] of R_BT^T R_BT*, the tip's rotation error; R (3, 3) and v (3,)
+    are scratch."""
     for i in range(3):
         for j in range(3):
             R[i, j] = X[0, i] * X_des[0, j] + X[1, i] * X_des[1, j] + X[2, i] * X_des[2, j]
-    rv, _ = log3(R)
-    return math.sqrt(_dot3(rv, rv))
+    _log3_into(R, v)
+    return math.sqrt(_dot3(v, v))
 
 
 @njit(cache=True)
@@ -175,25 +182,39 @@ def _position_error(X, X_des):
 
 
 @njit(cache=True)
+def _log3_into(R, out):
+    """The rotation vector of R (the top-left 3x3 block of R) into out (3,); returns its
+    angle theta [rad] in [0, pi]."""
+    c = min(1.0, max(-1.0, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)))
+    v0, v1, v2 = R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]
+    theta = math.atan2(0.5 * math.sqrt(v0 * v0 + v1 * v1 + v2 * v2), c)  # acos loses digits at pi
+    if theta < 1e-4 or math.pi - theta > 1e-3:
+        f = 0.5 * (1.0 + theta * theta / 6.0) if theta < 1e-4 else 0.5 * theta / math.sin(theta)
+        out[0], out[1], out[2] = f * v0, f * v1, f * v2
+        return theta
+    # near pi, vee vanishes: the axis from the symmetric part, (R + R^T)/2 = c I + (1 - c) a a^T
+    k = 0
+    b_kk = (0.5 * (R[0, 0] + R[0, 0]) - c) / (1.0 - c)
+    for j in range(1, 3):
+        b_jj = (0.5 * (R[j, j] + R[j, j]) - c) / (1.0 - c)
+        if b_jj > b_kk:
+            k, b_kk = j, b_jj
+    norm = math.sqrt(max(b_kk, 1e-300))
+    for i in range(3):
+        eye = c if i == k else c * 0.0
+        out[i] = ((0.5 * (R[i, k] + R[k, i]) - eye) / (1.0 - c)) / norm
+    if out[0] * v0 + out[1] * v1 + out[2] * v2 < 0.0:
+        out[0], out[1], out[2] = -out[0], -out[1], -out[2]
+    out[0], out[1], out[2] = theta * out[0], theta * out[1], theta * out[2]
+    return theta
+
+
+@njit(cache=True)
 def log3(R):
     """The rotation vector (3,) of R (3, 3) and its angle theta [rad] in [0, pi]."""
-    c = min(1.0, max(-1.0, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)))
-    vee = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    theta = math.atan2(0.5 * math.sqrt(_dot3(vee, vee)), c)  # acos loses half the digits at pi
-    if theta < 1e-4:
-        return 0.5 * (1.0 + theta * theta / 6.0) * vee, theta
-    if math.pi - theta > 1e-3:
-        return (0.5 * theta / math.sin(theta)) * vee, theta
-    # near pi, vee vanishes: the axis from the symmetric part, (R + R^T)/2 = c I + (1 - c) a a^T
-    B = (0.5 * (R + R.T) - c * np.eye(3)) / (1.0 - c)
-    k = 0
-    for j in range(1, 3):
-        if B[j, j] > B[k, k]:
-            k = j
-    a = B[:, k] / math.sqrt(max(B[k, k], 1e-300))
-    if _dot3(a, vee) < 0.0:
-        a = -a
-    return theta * a, theta
+    out = np.empty(3)
+    theta = _log3_into(R, out)
+    return out, theta
 
 
 @njit(cache=True)
@@ -213,40 +234,38 @@ def _coefficients(theta):
 
 
 @njit(cache=True)
-def log6(X):
-    """[v; w] (6,), the twist whose exponential is X (4, 4)."""
-    w, theta = log3(np.ascontiguousarray(X[:3, :3]))
+def _log6_into(X, out, w):
+    """`log6` into out (6,); w (3,) is scratch."""
+    theta = _log3_into(X, w)
     px, py, pz = X[0, 3], X[1, 3], X[2, 3]
     alpha, beta, _ = _coefficients(theta)
     bd = beta * (w[0] * px + w[1] * py + w[2] * pz)
-    out = np.empty(6)  # alpha p - (w x p) / 2 + beta (w . p) w, entry by entry
+    # alpha p - (w x p) / 2 + beta (w . p) w, entry by entry
     out[0] = alpha * px - 0.5 * (w[1] * pz - w[2] * py) + bd * w[0]
     out[1] = alpha * py - 0.5 * (w[2] * px - w[0] * pz) + bd * w[1]
     out[2] = alpha * pz - 0.5 * (w[0] * py - w[1] * px) + bd * w[2]
     out[3], out[4], out[5] = w[0], w[1], w[2]
+
+
+@njit(cache=True)
+def log6(X):
+    """[v; w] (6,), the twist whose exponential is X (4, 4)."""
+    out = np.empty(6)
+    _log6_into(X, out, np.empty(3))
     return out
 
 
 @njit(cache=True)
-def jlog6(X):
-    """d log6(X) / d (right perturbation) (6, 6), Pinocchio's Jlog6.
-
-    [[A, C A], [0, A]] with A = Jlog3(w) = alpha I + beta w w^T + [w]/2 and
-    C = d(V^-1(w) p)/dw = (alpha'/theta) p w^T + [p]/2 + (beta'/theta)(w.p) w w^T
-    + beta w p^T + beta (w.p) I, where alpha'/theta = -(theta^2 beta'/theta + 2 beta).
-    Entry by entry, in the order of the matrix expressions (the same bits).
-    """
-    w, theta = log3(np.ascontiguousarray(X[:3, :3]))
-    p = np.empty(3)
+def _jlog6_into(X, J, A, C, w, p):
+    """`jlog6` into J (6, 6), whose lower-left block must hold zeros; A, C (3, 3), w, p (3,)
+    are scratch."""
+    theta = _log3_into(X, w)
     p[0], p[1], p[2] = X[0, 3], X[1, 3], X[2, 3]
     alpha, beta, bdot = _coefficients(theta)
     wp = _dot3(w, p)
     g = theta * theta * bdot + 2.0 * beta
     bw = bdot * wp
     wpb = wp * beta
-    J = np.zeros((6, 6))
-    A = np.empty((3, 3))
-    C = np.empty((3, 3))
     for i in range(3):
         v_i = bw * w[i] - g * p[i]
         for j in range(3):
@@ -261,6 +280,19 @@ def jlog6(X):
             for r in range(3):
                 acc += C[i, r] * A[r, j]
             J[i, 3 + j] = acc
+
+
+@njit(cache=True)
+def jlog6(X):
+    """d log6(X) / d (right perturbation) (6, 6), Pinocchio's Jlog6.
+
+    [[A, C A], [0, A]] with A = Jlog3(w) = alpha I + beta w w^T + [w]/2 and
+    C = d(V^-1(w) p)/dw = (alpha'/theta) p w^T + [p]/2 + (beta'/theta)(w.p) w w^T
+    + beta w p^T + beta (w.p) I, where alpha'/theta = -(theta^2 beta'/theta + 2 beta).
+    Entry by entry, in the order of the matrix expressions (the same bits).
+    """
+    J = np.zeros((6, 6))
+    _jlog6_into(X, J, np.empty((3, 3)), np.empty((3, 3)), np.empty(3), np.empty(3))
     return J
 
 
@@ -277,38 +309,56 @@ def _skew_entry(v, i, j):
 
 
 @njit(cache=True)
-def _inverse(X):
-    """X^-1 of a rigid transform (4, 4): [R^T, -R^T p]."""
-    out = np.eye(4)
+def _inverse_into(X, out):
+    """out = X^-1 of a rigid transform (4, 4): [R^T, -R^T p]."""
     for i in range(3):
         for j in range(3):
             out[i, j] = X[j, i]
         out[i, 3] = -(X[0, i] * X[0, 3] + X[1, i] * X[1, 3] + X[2, i] * X[2, 3])
-    return out
+    out[3, 0], out[3, 1], out[3, 2], out[3, 3] = 0.0, 0.0, 0.0, 1.0
 
 
 @njit(cache=True)
-def _task(X_PJ, axes, X_JT, q, X_des):
-    """err (6,), Je (6, n), position and rotation errors at q (`arm.ArmModel._solve`)."""
-    p, w, X = chain_fk(X_PJ, axes, X_JT, q)
-    iMd = _compose(_inverse(X), X_des)
-    err = log6(iMd)
-    Je = _mul(jlog6(_inverse(iMd)), local_jacobian(p, w, X))
-    pe = _position_error(X, X_des)
+def _workspace(n):
+    """The scratch arrays of one descent of an n-joint chain (`_task`, `solve`): allocated
+    once per `solve_starts` call rather than in every iteration, which cost about half
+    of an iteration's time."""
+    f4 = np.empty((4, 4))
+    return (
+        np.empty((n, 3)), np.empty((n, 3)), f4, f4.copy(), f4.copy(), f4.copy(), f4.copy(),
+        f4.copy(), f4.copy(), np.empty(6), np.empty((6, n)), np.zeros((6, 6)), np.empty((6, n)),
+        np.empty((3, 3)), np.empty((3, 3)), np.empty(3), np.empty(3), np.empty((6, 6)),
+        np.empty(6), np.empty(n), np.empty(n), np.empty(n), np.empty(6),
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def _task(X_PJ, axes, X_JT, q, X_des, ws):
+    """err (6,) and Je (6, n) (arrays of `ws`), position and rotation errors at q
+    (`arm.ArmModel._solve`)."""
+    p, w, X, Y, M, X_BT, Xinv, iMd, dMi, err, J, Jl, Je, A, C, v3, p3 = ws[:17]
+    _fk_into(X_PJ, axes, X_JT, q, p, w, X, Y, M, X_BT)
+    _inverse_into(X_BT, Xinv)
+    _compose_into(Xinv, X_des, iMd)
+    _log6_into(iMd, err, v3)
+    _inverse_into(iMd, dMi)
+    _jlog6_into(dMi, Jl, A, C, v3, p3)
+    _local_jacobian_into(p, w, X_BT, J)
+    _mul_into(Jl, J, Je)
+    pe = _position_error(X_BT, X_des)
     re = math.sqrt(err[3] * err[3] + err[4] * err[4] + err[5] * err[5])
     return err, Je, pe, re
 
 
 @njit(cache=True)
-def _normal_factor(Je, damping):
-    """L (6, 6) lower triangular, L L^T = Je Je^T + damping I (Cholesky).
+def _normal_factor(Je, damping, L):
+    """L (6, 6) lower triangular, L L^T = Je Je^T + damping I (Cholesky), into L.
 
     The damped normal matrix is symmetric positive definite for damping > 0 (its
     eigenvalues are at least `damping`), so the factorization needs no pivoting; only
-    its lower triangle is formed.
+    its lower triangle is formed (and read).
     """
     m, n = Je.shape
-    L = np.zeros((m, m))
     for i in range(m):
         for j in range(i + 1):
             s = 0.0
@@ -319,15 +369,13 @@ def _normal_factor(Je, damping):
             for k in range(j):
                 s -= L[i, k] * L[j, k]
             L[i, j] = math.sqrt(s) if i == j else s / L[j, j]
-    return L
 
 
 @njit(cache=True)
-def _normal_step(Je, L, r):
-    """Je^T (Je Je^T + damping I)^-1 r (n,), with L from `_normal_factor`: forward then
-    back substitution, then the product with Je^T."""
+def _normal_step(Je, L, r, y, out):
+    """out (n,) = Je^T (Je Je^T + damping I)^-1 r, with L from `_normal_factor`: forward
+    then back substitution (in y (m,)), then the product with Je^T."""
     m, n = Je.shape
-    y = np.empty(m)
     for i in range(m):
         s = r[i]
         for k in range(i):
@@ -338,78 +386,107 @@ def _normal_step(Je, L, r):
         for k in range(i + 1, m):
             s -= L[k, i] * y[k]
         y[i] = s / L[i, i]
-    out = np.empty(n)
     for j in range(n):
         s = 0.0
         for i in range(m):
             s += Je[i, j] * y[i]
         out[j] = s
-    return out
 
 
 @njit(cache=True)
-def _null_pull(Je, L, q, rest, gain):
-    """gain (q_rest - q) projected into the null space of Je (`arm.ArmModel._null_pull`)."""
+def _add_null_pull(Je, L, q, rest, gain, dq, ws):
+    """dq += gain (q_rest - q) projected into the null space of Je
+    (`arm.ArmModel._null_pull`)."""
     m, n = Je.shape
-    pull = gain * (rest - q)
-    Jp = np.empty(m)
+    y, pull, projected, Jp = ws[18], ws[19], ws[20], ws[22]
+    for j in range(n):
+        pull[j] = gain * (rest[j] - q[j])
     for i in range(m):
         s = 0.0
         for j in range(n):
             s += Je[i, j] * pull[j]
         Jp[i] = s
-    return pull - _normal_step(Je, L, Jp)
+    _normal_step(Je, L, Jp, y, projected)
+    for j in range(n):
+        dq[j] += pull[j] - projected[j]
 
 
 @njit(cache=True)
-def _toward_rest(X_PJ, axes, X_JT, X_des, q, rest, lower, upper, tol_p, tol_r, gain, damp0, steps):
+def _clip_step(q, dq, lower, upper, out):
+    """out = q + dq clamped into [lower, upper] (np.minimum(np.maximum(.)), nan kept)."""
+    for j in range(q.shape[0]):
+        v = q[j] + dq[j]
+        if v < lower[j]:
+            v = lower[j]
+        if v > upper[j]:
+            v = upper[j]
+        out[j] = v
+
+
+@njit(cache=True)
+def _toward_rest(
+    X_PJ, axes, X_JT, X_des, q, rest, lower, upper, tol_p, tol_r, gain, damp0, steps, ws
+):
+    p, w, X, Y, M, X_BT = ws[:6]
+    L, y, dq, R3, v3 = ws[17], ws[18], ws[21], ws[13], ws[15]
     pe = re = 0.0
     spent = True
     for _ in range(steps):
-        err, Je, _, _ = _task(X_PJ, axes, X_JT, q, X_des)
-        L = _normal_factor(Je, damp0)
-        dq = _null_pull(Je, L, q, rest, gain)
-        dq += _normal_step(Je, L, err)
-        if np.abs(dq).max() < 1e-4:
+        err, Je, _, _ = _task(X_PJ, axes, X_JT, q, X_des, ws)
+        _normal_factor(Je, damp0, L)
+        for j in range(q.shape[0]):
+            dq[j] = 0.0
+        _add_null_pull(Je, L, q, rest, gain, dq, ws)
+        step = ws[19]  # the pull is spent: reuse its buffer for the pose correction
+        _normal_step(Je, L, err, y, step)
+        big = False
+        for j in range(q.shape[0]):
+            dq[j] += step[j]
+            big = big or not abs(dq[j]) < 1e-4
+        if not big:
             spent = False
             break
-        q_new = np.minimum(np.maximum(q + dq, lower), upper)
-        _, _, X = chain_fk(X_PJ, axes, X_JT, q_new)
-        pe_new = _position_error(X, X_des)
-        re_new = _rotation_error(X, X_des)
+        q_new = np.empty_like(q)
+        _clip_step(q, dq, lower, upper, q_new)
+        _fk_into(X_PJ, axes, X_JT, q_new, p, w, X, Y, M, X_BT)
+        pe_new = _position_error(X_BT, X_des)
+        re_new = _rotation_error(X_BT, X_des, R3, v3)
         if pe_new > tol_p or re_new > tol_r:
             spent = False
             break
         q, pe, re = q_new, pe_new, re_new
     if spent:
         return q, pe, re
-    _, _, X = chain_fk(X_PJ, axes, X_JT, q)
-    return q, _position_error(X, X_des), _rotation_error(X, X_des)
+    _fk_into(X_PJ, axes, X_JT, q, p, w, X, Y, M, X_BT)
+    return q, _position_error(X_BT, X_des), _rotation_error(X_BT, X_des, R3, v3)
 
 
 @njit(cache=True)
 def solve(
     X_PJ, axes, X_JT, X_des, q, lower, upper, tol_p, tol_r, max_it, max_stall,
-    rest, use_rest, damp0, damp, max_step, gain, rest_steps,
+    rest, use_rest, damp0, damp, max_step, gain, rest_steps, ws,
 ):  # fmt: skip
-    """One Levenberg-Marquardt descent from q: (q, position err [m], rotation err [rad],
-    iterations), exactly `arm.ArmModel._solve`'s steps (`rest` used when `use_rest`).
+    """One Levenberg-Marquardt descent from q (n,), updated in place: (q, position err
+    [m], rotation err [rad], iterations), exactly `arm.ArmModel._solve`'s steps (`rest`
+    used when `use_rest`); `ws`: the scratch arrays of `_workspace(n)`.
 
     Every product and solve is a loop of this module in a fixed order (no BLAS or
     LAPACK call), so the result depends on the inputs only, not on the process's BLAS
     build, threads or buffer alignment. damp0 > 0 keeps the normal matrix definite.
     """
+    L, y, dq = ws[17], ws[18], ws[21]
+    n = q.shape[0]
     prev = np.inf
     n_stall = 0
     pe = re = np.inf
     it = 0
     for it in range(1, max_it + 1):
-        err, Je, pe, re = _task(X_PJ, axes, X_JT, q, X_des)
+        err, Je, pe, re = _task(X_PJ, axes, X_JT, q, X_des, ws)
         if pe <= tol_p and re <= tol_r:
             if use_rest:
                 q, pe, re = _toward_rest(
                     X_PJ, axes, X_JT, X_des, q, rest, lower, upper, tol_p, tol_r, gain,
-                    damp0, rest_steps,
+                    damp0, rest_steps, ws,
                 )  # fmt: skip
             return q, pe, re, it
         e2 = 0.0
@@ -420,21 +497,120 @@ def solve(
             break
         prev = min(prev, e2)
         damping = damp0 + damp * e2
-        L = _normal_factor(Je, damping)
-        dq = _normal_step(Je, L, err)
+        _normal_factor(Je, damping, L)
+        _normal_step(Je, L, err, y, dq)
         if use_rest:
-            dq += _null_pull(Je, L, q, rest, gain)
-        blocked = ((q <= lower) & (dq < 0.0)) | ((q >= upper) & (dq > 0.0))
-        if blocked.any():
-            for j in range(q.shape[0]):
-                if blocked[j]:
-                    Je[:, j] = 0.0
-            dq = _normal_step(Je, _normal_factor(Je, damping), err)
-        step = np.abs(dq).max()
+            _add_null_pull(Je, L, q, rest, gain, dq, ws)
+        # Active set: joints at a limit that the step pushes further out are frozen.
+        blocked = False
+        for j in range(n):
+            if (q[j] <= lower[j] and dq[j] < 0.0) or (q[j] >= upper[j] and dq[j] > 0.0):
+                blocked = True
+                for r in range(6):
+                    Je[r, j] = 0.0
+        if blocked:
+            _normal_factor(Je, damping, L)
+            _normal_step(Je, L, err, y, dq)
+        step = 0.0  # np.abs(dq).max(): a nan propagates
+        for j in range(n):
+            a = abs(dq[j])
+            if a > step or a != a:
+                step = a
+                if a != a:
+                    break
         if step > max_step:
-            dq *= max_step / step
-        q = np.minimum(np.maximum(q + dq, lower), upper)
+            scale = max_step / step
+            for j in range(n):
+                dq[j] *= scale
+        _clip_step(q, dq, lower, upper, q)
     return q, pe, re, it
+
+
+CONVERGED, POLISHED, NOT_CONVERGED, OUT_OF_REACH, NOT_FINITE, NOT_ROTATION = range(6)
+"""`solve_starts` outcomes: a start converged; the best start converged when polished;
+none did; the target lies beyond the reach sphere (no start tried); the target has a
+non-finite entry; its rotation part is not a rotation matrix."""
+
+ORTHONORMAL_ATOL, ORTHONORMAL_RTOL = 1e-6, 1e-5
+"""|R^T R - I| <= atol + rtol |I|, elementwise: `np.allclose(R.T @ R, I)`'s test."""
+
+
+@njit(cache=True)
+def _target_outcome(X):
+    """NOT_FINITE, NOT_ROTATION or CONVERGED (a valid target) for X (4, 4)."""
+    for i in range(4):
+        for j in range(4):
+            if not math.isfinite(X[i, j]):
+                return NOT_FINITE
+    for i in range(3):
+        for j in range(3):
+            g = X[0, i] * X[0, j] + X[1, i] * X[1, j] + X[2, i] * X[2, j]
+            eye = 1.0 if i == j else 0.0
+            if not abs(g - eye) <= ORTHONORMAL_ATOL + ORTHONORMAL_RTOL * eye:
+                return NOT_ROTATION
+    a, b, c = X[0, 0], X[0, 1], X[0, 2]
+    d, e, f = X[1, 0], X[1, 1], X[1, 2]
+    g, h, i = X[2, 0], X[2, 1], X[2, 2]
+    if a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) < 0.0:
+        return NOT_ROTATION
+    return CONVERGED
+
+
+@njit(cache=True)
+def solve_starts(
+    rng, X_PJ, axes, X_JT, X_des, q_seed, seeded, restarts, lower, upper, shoulder, reach,
+    tol_p, tol_r, max_it, max_stall, rest, use_rest, damp0, damp, max_step, gain, rest_steps,
+):  # fmt: skip
+    """`arm.ArmModel.ik` in one call: (outcome, q, position err [m], rotation err [rad],
+    iterations, starts used, distance of the target from the shoulder [m]).
+
+    X_des (4, 4) is checked (NOT_FINITE, NOT_ROTATION) and, when its position is farther
+    from `shoulder` than `reach` (with `ArmModel.reachable`'s margin), refused untried
+    (OUT_OF_REACH, q the clipped `q_seed`). Else `solve` runs from the clipped q_seed
+    when `seeded`, then from random configurations lower + (upper - lower) u, u drawn
+    from `rng` (a numpy Generator) one start at a time, exactly as the Pinocchio path
+    draws them, until one converges (CONVERGED); when none does, the start whose errors
+    in units of their tolerances sum least is polished (4 max_it iterations, no stall
+    limit) if both are under 20 tolerances (POLISHED when that converges); else
+    NOT_CONVERGED with that best start's result.
+    """
+    n = lower.shape[0]
+    q_clip = np.minimum(np.maximum(q_seed, lower), upper)
+    outcome = _target_outcome(X_des)
+    if outcome != CONVERGED:
+        return outcome, q_clip, np.inf, np.inf, 0, 0, 0.0
+    dx, dy, dz = X_des[0, 3] - shoulder[0], X_des[1, 3] - shoulder[1], X_des[2, 3] - shoulder[2]
+    dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if not dist <= reach * 1.01 + 1e-3:
+        return OUT_OF_REACH, q_clip, np.inf, np.inf, 0, 0, dist
+    target = np.empty((4, 4))  # pin.SE3's homogeneous layout: a rigid bottom row
+    target[:3] = X_des[:3]
+    target[3, 0], target[3, 1], target[3, 2], target[3, 3] = 0.0, 0.0, 0.0, 1.0
+    span = upper - lower
+    ws = _workspace(n)
+    best_pe, best_re = np.inf, np.inf
+    best_q = q_clip
+    iters = 0
+    for s in range(restarts + 1):
+        q0 = q_clip.copy() if s == 0 and seeded else lower + span * rng.random(n)
+        q, pe, re, it = solve(
+            X_PJ, axes, X_JT, target, q0, lower, upper, tol_p, tol_r, max_it, max_stall,
+            rest, use_rest, damp0, damp, max_step, gain, rest_steps, ws,
+        )  # fmt: skip
+        iters += it
+        if pe / tol_p + re / tol_r < best_pe / tol_p + best_re / tol_r:
+            best_pe, best_re, best_q = pe, re, q
+        if pe <= tol_p and re <= tol_r:
+            return CONVERGED, q, pe, re, iters, s + 1, dist
+    if best_pe < 20.0 * tol_p and best_re < 20.0 * tol_r:
+        q2, pe2, re2, it = solve(
+            X_PJ, axes, X_JT, target, best_q.copy(), lower, upper, tol_p, tol_r, 4 * max_it,
+            10**9, rest, use_rest, damp0, damp, max_step, gain, rest_steps, ws,
+        )  # fmt: skip
+        iters += it
+        if pe2 <= tol_p and re2 <= tol_r:
+            return POLISHED, q2, pe2, re2, iters, restarts + 1, dist
+    return NOT_CONVERGED, best_q, best_pe, best_re, iters, restarts + 1, dist
 
 
 def warm() -> None:
@@ -448,5 +624,6 @@ def warm() -> None:
     _, _, X = chain_fk(X_PJ, axes, X_JT, np.array([0.3, 0.2]))
     lim = np.full(2, math.pi)
     for use_rest in (False, True):
-        solve(X_PJ, axes, X_JT, X, q, -lim, lim, 1e-3, 1e-2, 5, 8, q, use_rest,
-              1e-6, 0.05, 0.6, 0.5, 5)  # fmt: skip
+        solve_starts(np.random.default_rng(0), X_PJ, axes, X_JT, X, q, True, 1, -lim, lim,
+                     np.zeros(3), 1.0, 1e-3, 1e-2, 5, 8, q, use_rest, 1e-6, 0.05, 0.6, 0.5,
+                     5)  # fmt: skip
