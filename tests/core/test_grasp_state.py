@@ -42,6 +42,21 @@ def test_round_trip_state_grasp_state():
     assert wrapped_diff(back, s, sp.periodic).max() < 1e-9
 
 
+def test_one_state_palm_pose_is_the_batch_pose():
+    """The compiled one-state pose the IK checks take and `to_grasps` agree, and a
+    state's pose does not depend on the batch it is in (both sum the support the same
+    way; cos and sin are the platform's libm in both on these machines)."""
+    sp = space(inset=0.01)
+    s = sp.random(400, np.random.default_rng(3))
+    s[:5, 1] = [-1.0, 1.0, 0.0, -0.999999, 0.999999]  # the poles and the equator
+    X_batch = sp.to_grasps(s)[0]
+    X_one = np.array([sp.palm_pose(x) for x in s])
+    np.testing.assert_array_equal(X_one, X_batch)
+    np.testing.assert_array_equal(sp.to_grasps(s[7:8])[0][0], X_batch[7])
+    with pytest.raises(PlanningError, match=r"shape \(8,\)"):
+        sp.palm_pose(s[:2])
+
+
 def test_round_trip_grasp_state_grasp_including_poles():
     sp = space()
     s = sp.random(2000, np.random.default_rng(1))

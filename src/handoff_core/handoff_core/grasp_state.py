@@ -134,7 +134,28 @@ class GraspStateSpace:
         return rng.uniform(-1.0, 1.0, (n, self.dimension))
 
     def _support(self, v: np.ndarray) -> np.ndarray:
-        return np.minimum(np.abs(v) @ self.half_extents, self.characteristic_length)
+        """min(|v| . h, L) per row of v (N, 3) [m], summed left to right as the compiled
+        pose (`kernels._pose`) sums it (a matrix product's BLAS call may fuse or reorder
+        the sum, and did differ in the last bit)."""
+        a, h = np.abs(v), self.half_extents
+        return np.minimum(
+            a[:, 0] * h[0] + a[:, 1] * h[1] + a[:, 2] * h[2], self.characteristic_length
+        )
+
+    def palm_pose(self, s: np.ndarray) -> np.ndarray:
+        """One state (D,) -> its palm pose X_OG (4, 4): `to_grasps`' arithmetic, compiled
+        (`kernels._pose`), for the one-state queries of the IK checks."""
+        from handoff_core import kernels  # here: numba loads in a fraction of a second
+
+        s = np.asarray(s, dtype=float)
+        if s.shape != (self.dimension,):
+            raise PlanningError(f"expected one state of shape ({self.dimension},), got {s.shape}")
+        X = np.empty((4, 4))
+        kernels._pose(
+            s, self.half_extents, self.characteristic_length, self.delta_min, self.delta_max,
+            self.lateral_scale, X,
+        )  # fmt: skip
+        return X
 
     def to_grasps(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """States `(N, D)` -> palm poses X_OG `(N, 4, 4)` and amplitudes a `(N, ne)`."""

@@ -177,7 +177,7 @@ class HanderPlanner:
 
         def palm_pose(s: np.ndarray, key: bytes) -> np.ndarray:
             if key not in palm_cache:
-                palm_cache[key] = space.to_grasps(s[None, :])[0][0]
+                palm_cache[key] = space.palm_pose(s)
             return palm_cache[key]
 
         def ik_solution(s: np.ndarray) -> np.ndarray | None:

@@ -357,8 +357,7 @@ class ReceiverPlanner:
         if ik is not None:
 
             def check_fn(state: np.ndarray) -> bool:
-                X_OG, _ = space.to_grasps(state[None, :])
-                return ik.solve(X_OG[0], params.seed) is not None
+                return ik.solve(space.palm_pose(state), params.seed) is not None
 
         result = search_pre_grasps(
             cost,
