@@ -66,7 +66,7 @@ def _free_steps(
     out, q_last = [], q
     for _ in range(n):
         q_next = np.clip(q_last + delta, lower, upper)
-        if np.allclose(q_next, q_last):
+        if (np.abs(q_next - q_last) <= 1e-8 + 1e-5 * np.abs(q_last)).all():  # np.allclose
             break
         out.append(q_next)
         q_last = q_next
