@@ -55,12 +55,20 @@ class HanderObstacle:
         lo, hi = hull_O.min(axis=0), hull_O.max(axis=0)
         self.center_O = 0.5 * (lo + hi)
         self.radius = float(np.linalg.norm(hull_O - self.center_O, axis=1).max())
+        self._primitive_arrays: tuple | None | bool = False  # built on first use
 
     def primitive_arrays(self) -> tuple | None:
         """Its primitives in O for the compiled closing (`closing_kernels`): poses X_OS
         `(S, 4, 4)`, half sizes `(S, 3)` (a cylinder's (r, r, L / 2)), whether each is a
         cylinder `(S,)`, and a ball (centre `(3,)`, radius [m]) holding every primitive's
-        half-diagonal ball; None when it has mesh primitives (the numpy path serves)."""
+        half-diagonal ball; None when it has mesh primitives (the numpy path serves).
+        Built on first use and kept (the closing asks for them at every finger step);
+        the arrays are shared, not to be written."""
+        if self._primitive_arrays is False:
+            self._primitive_arrays = self._build_primitive_arrays()
+        return self._primitive_arrays
+
+    def _build_primitive_arrays(self) -> tuple | None:
         prims = self.gripper.primitives
         if prims.mesh_idx.size:
             return None
