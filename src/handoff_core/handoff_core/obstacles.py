@@ -55,7 +55,7 @@ class HanderObstacle:
         lo, hi = hull_O.min(axis=0), hull_O.max(axis=0)
         self.center_O = 0.5 * (lo + hi)
         self.radius = float(np.linalg.norm(hull_O - self.center_O, axis=1).max())
-        self._primitive_arrays: tuple | None | bool = False  # built on first use
+        self._primitive_arrays: tuple | bool | None = False  # False: not built yet
 
     def primitive_arrays(self) -> tuple | None:
         """Its primitives in O for the compiled closing (`closing_kernels`): poses X_OS
