@@ -92,38 +92,6 @@ def test_compiled_blocking_test_is_the_numpy_one(gripper, name):
         assert 0.1 < np.concatenate(verdicts).mean() < 0.9
 
 
-@pytest.mark.parametrize("name", ["cube", "ellipsoid"])
-def test_compiled_bisection_is_the_numpy_one(gripper, name):
-    """`FingerCloser._bisect` in one compiled call and through the numpy path, for the
-    hander's closer on the object and the receiver's with the hander's hand over it, on
-    random motor steps of random links: the same (lo, hi), and steps both blocked and
-    free at their end."""
-    obj = _object(name)
-    rng = np.random.default_rng(4)
-    bodies = [
-        (FingerCloser(gripper), obj),
-        (ReceiverCloser(gripper), ObjectWithObstacle(obj, _hander_over(gripper, obj))),
-    ]
-    lower, upper = gripper.joint_lower, gripper.joint_upper
-    for closer, body in bodies:
-        numpy_only = _NumpyOnly(body)
-        assert _blocking_args(numpy_only) is None
-        ends = []
-        for trial in range(30):
-            X_OG = _random_grasp(rng, gripper)
-            q_from = np.clip(gripper.q_open + rng.uniform(-0.5, 0.5, lower.shape), lower, upper)
-            q_to = np.clip(q_from + rng.uniform(-0.8, 0.8, lower.shape), lower, upper)
-            links = list(rng.choice(len(gripper.link_names), 2, replace=False))
-            top = float(obj.half_extents[2])
-            table = (np.array([0.0, 0.0, 1.0]), rng.uniform(-top, 0.0)) if trial % 2 else None
-            got = closer._bisect(body, X_OG, q_from, q_to, links, table)
-            ref = closer._bisect(numpy_only, X_OG, q_from, q_to, links, table)
-            assert got == ref
-            assert 0.0 <= got[0] < got[1] <= 1.0
-            ends.append(got[1] < 1.0)
-        assert 0 < sum(ends) < len(ends)  # some steps blocked within, some free to the end
-
-
 def test_closings_through_the_compiled_test_are_the_numpy_ones(gripper):
     """The receiver's closings on the cube with the hander's hand over it, from random
     pre-grasps around the object: the same closed postures, contacts and penetrations

@@ -136,61 +136,21 @@ class FingerCloser:
         `postures[i]` reaches into the object (a sample at a negative distance) or below
         the table top. Compiled (`closing_kernels.blocked_links`) for an object and for
         an object with a hander gripper of primitives; otherwise `_blocked_at_reference`."""
-        tail = self._kernel_args(obj, table)
-        if tail is None:
+        args = _blocking_args(obj)
+        if args is None:
             return self._blocked_at_reference(obj, X_OG, postures, links, table)
+        n_O, h = (np.zeros(3), 0.0) if table is None else table
         return closing_kernels.blocked_links(
             np.ascontiguousarray(X_OG, dtype=np.float64),
             np.array(postures, dtype=np.float64).reshape(len(postures), -1),
             np.asarray(links, dtype=np.int64),
-            *tail,
+            *self._pose_table,
+            *args[:7],
+            table is not None,
+            np.ascontiguousarray(n_O, dtype=np.float64),
+            float(h),
+            *args[7:],
         )
-
-    def _kernel_args(self, obj: GraspObject, table: tuple[np.ndarray, float] | None):
-        """The arguments of `closing_kernels.blocked_links` after its links (the pose
-        table, the body's and the table's), or None for a body only the numpy path
-        answers (`_blocking_args`)."""
-        args = _blocking_args(obj)
-        if args is None:
-            return None
-        n_O, h = (np.zeros(3), 0.0) if table is None else table
-        return (
-            *self._pose_table, *args[:7], table is not None,
-            np.ascontiguousarray(n_O, dtype=np.float64), float(h), *args[7:],
-        )  # fmt: skip
-
-    def _bisect(
-        self,
-        obj: GraspObject,
-        X_OG: np.ndarray,
-        q_from: np.ndarray,
-        q_to: np.ndarray,
-        links: Sequence[int],
-        table: tuple[np.ndarray, float] | None,
-    ) -> tuple[float, float]:
-        """(lo, hi): `params.bisections` halvings of the motor step from the free posture
-        q_from to the blocked q_to, q_from + mid (q_to - q_from) tested with
-        `_blocked_at` (compiled in one call, `closing_kernels.bisect_blocked`, where the
-        test is)."""
-        tail = self._kernel_args(obj, table)
-        if tail is not None:
-            return closing_kernels.bisect_blocked(
-                np.ascontiguousarray(X_OG, dtype=np.float64),
-                np.ascontiguousarray(q_from, dtype=np.float64),
-                np.ascontiguousarray(q_to, dtype=np.float64),
-                self.params.bisections,
-                np.asarray(links, dtype=np.int64),
-                *tail,
-            )
-        lo, hi = 0.0, 1.0
-        for _ in range(self.params.bisections):
-            mid = 0.5 * (lo + hi)
-            q_mid = q_from + mid * (q_to - q_from)
-            if self._blocked_at(obj, X_OG, [q_mid], links, table).any():
-                hi = mid
-            else:
-                lo = mid
-        return lo, hi
 
     def _blocked_at_reference(
         self,
@@ -264,7 +224,14 @@ class FingerCloser:
                         q[k] = path[blocked[0] - 1]
                     q_new = path[blocked[0]]
                     # Bisect the step: the largest free fraction of it.
-                    lo, hi = self._bisect(obj, X_OG[k], q[k], q_new, links, table_O)
+                    lo, hi = 0.0, 1.0
+                    for _ in range(self.params.bisections):
+                        mid = 0.5 * (lo + hi)
+                        q_mid = q[k] + mid * (q_new - q[k])
+                        if self._blocked_at(obj, X_OG[k], [q_mid], links, table_O).any():
+                            hi = mid
+                        else:
+                            lo = mid
                     q_hit = q[k] + hi * (q_new - q[k])
                     q[k] = q[k] + lo * (q_new - q[k])
                     stopped = self._blocked_at(obj, X_OG[k], [q_hit], links, table_O)[0]

@@ -157,34 +157,6 @@ def blocked_links(
 
 
 @njit(cache=True)
-def bisect_blocked(
-    X_OG, q_from, q_to, n_bisect, links, cols, indptr, rows, vals, starts, p_L, p_LB, r_LB,
-    kind, prm, table, mesh, bound, lo, hi,
-    has_table, n_table, h_table, h_X_OS, h_half, h_is_cyl, h_center, h_radius,
-):  # fmt: skip
-    """(lo, hi): `n_bisect` halvings of the step from the free posture `q_from` to the
-    blocked `q_to` (`(nj,)` [rad]), by `blocked_links` on `links` at
-    q_from + mid (q_to - q_from): `FingerCloser.close`'s bisection in one call (the
-    other arguments as `blocked_links`')."""
-    a, b = 0.0, 1.0
-    posture = np.empty((1, q_from.shape[0]))
-    for _ in range(n_bisect):
-        mid = 0.5 * (a + b)
-        for j in range(q_from.shape[0]):
-            posture[0, j] = q_from[j] + mid * (q_to[j] - q_from[j])
-        blocked = blocked_links(
-            X_OG, posture, links, cols, indptr, rows, vals, starts, p_L, p_LB, r_LB,
-            kind, prm, table, mesh, bound, lo, hi,
-            has_table, n_table, h_table, h_X_OS, h_half, h_is_cyl, h_center, h_radius,
-        )  # fmt: skip
-        if blocked.any():
-            b = mid
-        else:
-            a = mid
-    return a, b
-
-
-@njit(cache=True)
 def deep_poses(
     X_OG, q, cols, indptr, rows, vals, starts, p_L, p_LB, r_LB,
     kind, prm, table, mesh, bound, lo, hi, depth,
@@ -217,10 +189,10 @@ def deep_poses(
 
 
 def warm() -> None:
-    """Compile `blocked_links`, `bisect_blocked` and `deep_poses` into numba's cache: one
-    closing test, one bisection and one retreat of the KG-3 on the cube (every object and
-    hander takes the same argument types: `GraspObject.near_query_args` and
-    `HanderObstacle.primitive_arrays` give placeholders of them)."""
+    """Compile `blocked_links` and `deep_poses` into numba's cache: one closing test and
+    one retreat of the KG-3 on the cube (every object and hander takes the same argument
+    types: `GraspObject.near_query_args` and `HanderObstacle.primitive_arrays` give
+    placeholders of them)."""
     from handoff_core.closing import FingerCloser
     from handoff_core.gripper import load_gripper
     from handoff_core.objects import load_object
@@ -232,5 +204,4 @@ def warm() -> None:
     table = (np.array([0.0, 0.0, 1.0]), -0.05)
     closer, cube = FingerCloser(gripper), load_object("cube")
     closer._blocked_at(cube, X_OG, [gripper.q_open], [1], table)
-    closer._bisect(cube, X_OG, gripper.q_open, gripper.q_open + 0.1, [1], table)
     closer.retreat(cube, X_OG, gripper.q_open)
