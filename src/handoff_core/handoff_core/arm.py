@@ -98,6 +98,7 @@ class ArmModel:
         j = 2 if model.njoints > 2 else 1
         self.shoulder = np.array(self.data.oMi[j].translation)
         self.reach = self._max_reach()
+        self._reach_bound = self.reach * 1.01 + 1e-3  # `reachable`'s conservative margin
 
     @property
     def nq(self) -> int:
@@ -132,7 +133,7 @@ class ArmModel:
         """Cheap necessary condition: the point (3,) or points (N, 3) [m] lie within the reach
         sphere around the shoulder (a 1 % + 1 mm margin keeps it conservative)."""
         p = np.asarray(p_BG, dtype=float)
-        ok = np.linalg.norm(p - self.shoulder, axis=-1) <= self.reach * 1.01 + 1e-3
+        ok = np.linalg.norm(p - self.shoulder, axis=-1) <= self._reach_bound
         return bool(ok) if ok.ndim == 0 else ok
 
     def ik(
@@ -173,8 +174,8 @@ class ArmModel:
         q_best = None if q_seed is None else self.clip(self._joint_vector(q_seed, "q_seed"))
         d = X[:3, 3] - self.shoulder
         dist = math.sqrt(d @ d)  # `reachable`'s test, np.linalg.norm's sum, without its calls
-        if not dist <= self.reach * 1.01 + 1e-3:
-            q0 = q_best if q_best is not None else self.clip(pin.neutral(self.model))
+        if not dist <= self._reach_bound:
+            q0 = q_best if q_best is not None else self._q_neutral
             return self._out_of_reach(q0, dist, t0)
         oMdes = pin.SE3(R.copy(), X[:3, 3].copy())
         best = (np.inf, np.inf, None)
@@ -218,17 +219,8 @@ class ArmModel:
                     restarts + 1,
                     time.perf_counter() - t0,
                 )
-        return IkResult(
-            False,
-            q,
-            pe,
-            re,
-            f"no solution within {position_tolerance} m / {rotation_tolerance} rad after "
-            f"{restarts + 1} starts (best {pe:.2e} m, {re:.2e} rad)",
-            iters,
-            restarts + 1,
-            time.perf_counter() - t0,
-        )
+        reason = _not_converged(position_tolerance, rotation_tolerance, restarts, pe, re)
+        return IkResult(False, q, pe, re, reason, iters, restarts + 1, time.perf_counter() - t0)
 
     def _ik_compiled(
         self,
@@ -256,7 +248,7 @@ class ArmModel:
         c = self.chain
         outcome, q, pe, re, iters, n_starts, dist = ik_kernel.solve_starts(
             rng, c.X_PJ, c.axes, c.X_JT, np.ascontiguousarray(X), q0, seeded, restarts,
-            self.lower, self.upper, self.shoulder, self.reach, tol_p, tol_r, max_it,
+            self.lower, self.upper, self.shoulder, self._reach_bound, tol_p, tol_r, max_it,
             self.LM_STALL, rest if use_rest else q0, use_rest, self.LM_DAMPING0,
             self.LM_DAMPING, self.LM_MAX_STEP, self.REST_GAIN, self.REST_STEPS,
         )  # fmt: skip
@@ -268,10 +260,7 @@ class ArmModel:
             return self._out_of_reach(q, dist, t0)
         pe, re = float(pe), float(re)
         if outcome == ik_kernel.NOT_CONVERGED:
-            reason = (
-                f"no solution within {tol_p} m / {tol_r} rad after {restarts + 1} starts "
-                f"(best {pe:.2e} m, {re:.2e} rad)"
-            )
+            reason = _not_converged(tol_p, tol_r, restarts, pe, re)
         else:
             reason = "converged" if outcome == ik_kernel.CONVERGED else "converged (polished)"
         return IkResult(
@@ -402,6 +391,14 @@ class ArmModel:
                 q = self.clip(q + 2.0 * g)
             best = max(best, float(np.linalg.norm(self.fk(q)[:3, 3] - self.shoulder)))
         return best
+
+
+def _not_converged(tol_p: float, tol_r: float, restarts: int, pe: float, re: float) -> str:
+    """The reason of a query no start solved: its tolerances, starts and best errors."""
+    return (
+        f"no solution within {tol_p} m / {tol_r} rad after {restarts + 1} starts "
+        f"(best {pe:.2e} m, {re:.2e} rad)"
+    )
 
 
 def _det3(R: np.ndarray) -> float:

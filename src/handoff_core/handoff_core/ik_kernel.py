@@ -565,14 +565,14 @@ def solve_starts(
     iterations, starts used, distance of the target from the shoulder [m]).
 
     X_des (4, 4) is checked (NOT_FINITE, NOT_ROTATION) and, when its position is farther
-    from `shoulder` than `reach` (with `ArmModel.reachable`'s margin), refused untried
-    (OUT_OF_REACH, q the clipped `q_seed`). Else `solve` runs from the clipped q_seed
-    when `seeded`, then from random configurations lower + (upper - lower) u, u drawn
-    from `rng` (a numpy Generator) one start at a time, exactly as the Pinocchio path
-    draws them, until one converges (CONVERGED); when none does, the start whose errors
-    in units of their tolerances sum least is polished (4 max_it iterations, no stall
-    limit) if both are under 20 tolerances (POLISHED when that converges); else
-    NOT_CONVERGED with that best start's result.
+    from `shoulder` than `reach` [m] (`ArmModel.reachable`'s bound, its margin included),
+    refused untried (OUT_OF_REACH, q the clipped `q_seed`). Else `solve` runs from the
+    clipped q_seed when `seeded`, then from random configurations lower + (upper -
+    lower) u, u drawn from `rng` (a numpy Generator) one start at a time, exactly as the
+    Pinocchio path draws them, until one converges (CONVERGED); when none does, the
+    start whose errors in units of their tolerances sum least is polished (4 max_it
+    iterations, no stall limit) if both are under 20 tolerances (POLISHED when that
+    converges); else NOT_CONVERGED with that best start's result.
     """
     n = lower.shape[0]
     q_clip = np.minimum(np.maximum(q_seed, lower), upper)
@@ -581,7 +581,7 @@ def solve_starts(
         return outcome, q_clip, np.inf, np.inf, 0, 0, 0.0
     dx, dy, dz = X_des[0, 3] - shoulder[0], X_des[1, 3] - shoulder[1], X_des[2, 3] - shoulder[2]
     dist = math.sqrt(dx * dx + dy * dy + dz * dz)
-    if not dist <= reach * 1.01 + 1e-3:
+    if not dist <= reach:
         return OUT_OF_REACH, q_clip, np.inf, np.inf, 0, 0, dist
     target = np.empty((4, 4))  # pin.SE3's homogeneous layout: a rigid bottom row
     target[:3] = X_des[:3]
