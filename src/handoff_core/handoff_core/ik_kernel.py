@@ -210,14 +210,6 @@ def _log3_into(R, out):
 
 
 @njit(cache=True)
-def log3(R):
-    """The rotation vector (3,) of R (3, 3) and its angle theta [rad] in [0, pi]."""
-    out = np.empty(3)
-    theta = _log3_into(R, out)
-    return out, theta
-
-
-@njit(cache=True)
 def _coefficients(theta):
     """alpha, beta, beta'/theta of the SE(3) log's closed forms."""
     t2 = theta * theta
