@@ -34,6 +34,7 @@ Lengths in metres, angles in radians.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass
 
 import numpy as np
@@ -310,36 +311,45 @@ def _inverse_into(X, out):
     out[3, 0], out[3, 1], out[3, 2], out[3, 3] = 0.0, 0.0, 0.0, 1.0
 
 
+Workspace = namedtuple(
+    "Workspace",
+    "p w X Y M X_BT Xinv iMd dMi err J Jl Je A C v3 p3 L y pull projected correction dq Jp",
+)
+"""The scratch arrays of one descent (`_workspace`): the forward kinematics' (p, w, X, Y,
+M, X_BT), the task's (Xinv, iMd, dMi, err, J, Jl with zeros in its lower-left block, Je;
+A, C, v3, p3 of the SE(3) log), the step's (L, y, dq) and the null-space pull's (pull,
+projected, Jp; `correction`, the pose correction of `_toward_rest`)."""
+
+
 @njit(cache=True)
 def _workspace(n):
-    """The scratch arrays of one descent of an n-joint chain (`_task`, `solve`): allocated
-    once per `solve_starts` call rather than in every iteration, which cost about half
-    of an iteration's time."""
+    """The `Workspace` of an n-joint chain: allocated once per `solve_starts` call rather
+    than in every iteration, which cost about half of an iteration's time."""
     f4 = np.empty((4, 4))
-    return (
+    return Workspace(
         np.empty((n, 3)), np.empty((n, 3)), f4, f4.copy(), f4.copy(), f4.copy(), f4.copy(),
         f4.copy(), f4.copy(), np.empty(6), np.empty((6, n)), np.zeros((6, 6)), np.empty((6, n)),
         np.empty((3, 3)), np.empty((3, 3)), np.empty(3), np.empty(3), np.empty((6, 6)),
-        np.empty(6), np.empty(n), np.empty(n), np.empty(n), np.empty(6),
+        np.empty(6), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(6),
     )  # fmt: skip
 
 
 @njit(cache=True)
 def _task(X_PJ, axes, X_JT, q, X_des, ws):
-    """err (6,) and Je (6, n) (arrays of `ws`), position and rotation errors at q
-    (`arm.ArmModel._solve`)."""
-    p, w, X, Y, M, X_BT, Xinv, iMd, dMi, err, J, Jl, Je, A, C, v3, p3 = ws[:17]
-    _fk_into(X_PJ, axes, X_JT, q, p, w, X, Y, M, X_BT)
-    _inverse_into(X_BT, Xinv)
-    _compose_into(Xinv, X_des, iMd)
-    _log6_into(iMd, err, v3)
-    _inverse_into(iMd, dMi)
-    _jlog6_into(dMi, Jl, A, C, v3, p3)
-    _local_jacobian_into(p, w, X_BT, J)
-    _mul_into(Jl, J, Je)
-    pe = _position_error(X_BT, X_des)
+    """err (6,) and Je (6, n) (arrays of the `Workspace` ws), position and rotation errors
+    at q (`arm.ArmModel._solve`)."""
+    _fk_into(X_PJ, axes, X_JT, q, ws.p, ws.w, ws.X, ws.Y, ws.M, ws.X_BT)
+    _inverse_into(ws.X_BT, ws.Xinv)
+    _compose_into(ws.Xinv, X_des, ws.iMd)
+    _log6_into(ws.iMd, ws.err, ws.v3)
+    _inverse_into(ws.iMd, ws.dMi)
+    _jlog6_into(ws.dMi, ws.Jl, ws.A, ws.C, ws.v3, ws.p3)
+    _local_jacobian_into(ws.p, ws.w, ws.X_BT, ws.J)
+    _mul_into(ws.Jl, ws.J, ws.Je)
+    err = ws.err
+    pe = _position_error(ws.X_BT, X_des)
     re = math.sqrt(err[3] * err[3] + err[4] * err[4] + err[5] * err[5])
-    return err, Je, pe, re
+    return err, ws.Je, pe, re
 
 
 @njit(cache=True)
@@ -390,7 +400,7 @@ def _add_null_pull(Je, L, q, rest, gain, dq, ws):
     """dq += gain (q_rest - q) projected into the null space of Je
     (`arm.ArmModel._null_pull`)."""
     m, n = Je.shape
-    y, pull, projected, Jp = ws[18], ws[19], ws[20], ws[22]
+    pull, Jp = ws.pull, ws.Jp
     for j in range(n):
         pull[j] = gain * (rest[j] - q[j])
     for i in range(m):
@@ -398,9 +408,9 @@ def _add_null_pull(Je, L, q, rest, gain, dq, ws):
         for j in range(n):
             s += Je[i, j] * pull[j]
         Jp[i] = s
-    _normal_step(Je, L, Jp, y, projected)
+    _normal_step(Je, L, Jp, ws.y, ws.projected)
     for j in range(n):
-        dq[j] += pull[j] - projected[j]
+        dq[j] += pull[j] - ws.projected[j]
 
 
 @njit(cache=True)
@@ -419,8 +429,7 @@ def _clip_step(q, dq, lower, upper, out):
 def _toward_rest(
     X_PJ, axes, X_JT, X_des, q, rest, lower, upper, tol_p, tol_r, gain, damp0, steps, ws
 ):
-    p, w, X, Y, M, X_BT = ws[:6]
-    L, y, dq, R3, v3 = ws[17], ws[18], ws[21], ws[13], ws[15]
+    L, dq, step = ws.L, ws.dq, ws.correction
     pe = re = 0.0
     spent = True
     for _ in range(steps):
@@ -429,8 +438,7 @@ def _toward_rest(
         for j in range(q.shape[0]):
             dq[j] = 0.0
         _add_null_pull(Je, L, q, rest, gain, dq, ws)
-        step = ws[19]  # the pull is spent: reuse its buffer for the pose correction
-        _normal_step(Je, L, err, y, step)
+        _normal_step(Je, L, err, ws.y, step)
         big = False
         for j in range(q.shape[0]):
             dq[j] += step[j]
@@ -440,17 +448,17 @@ def _toward_rest(
             break
         q_new = np.empty_like(q)
         _clip_step(q, dq, lower, upper, q_new)
-        _fk_into(X_PJ, axes, X_JT, q_new, p, w, X, Y, M, X_BT)
-        pe_new = _position_error(X_BT, X_des)
-        re_new = _rotation_error(X_BT, X_des, R3, v3)
+        _fk_into(X_PJ, axes, X_JT, q_new, ws.p, ws.w, ws.X, ws.Y, ws.M, ws.X_BT)
+        pe_new = _position_error(ws.X_BT, X_des)
+        re_new = _rotation_error(ws.X_BT, X_des, ws.A, ws.v3)
         if pe_new > tol_p or re_new > tol_r:
             spent = False
             break
         q, pe, re = q_new, pe_new, re_new
     if spent:
         return q, pe, re
-    _fk_into(X_PJ, axes, X_JT, q, p, w, X, Y, M, X_BT)
-    return q, _position_error(X_BT, X_des), _rotation_error(X_BT, X_des, R3, v3)
+    _fk_into(X_PJ, axes, X_JT, q, ws.p, ws.w, ws.X, ws.Y, ws.M, ws.X_BT)
+    return q, _position_error(ws.X_BT, X_des), _rotation_error(ws.X_BT, X_des, ws.A, ws.v3)
 
 
 @njit(cache=True)
@@ -466,7 +474,7 @@ def solve(
     LAPACK call), so the result depends on the inputs only, not on the process's BLAS
     build, threads or buffer alignment. damp0 > 0 keeps the normal matrix definite.
     """
-    L, y, dq = ws[17], ws[18], ws[21]
+    L, y, dq = ws.L, ws.y, ws.dq
     n = q.shape[0]
     prev = np.inf
     n_stall = 0
