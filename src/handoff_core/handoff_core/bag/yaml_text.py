@@ -19,7 +19,8 @@ import yaml
 ROOT = "rosbag2_bagfile_information"
 """The key of the whole ``metadata.yaml`` document."""
 _TOPICS = "topics_with_message_count"
-_PLACEHOLDER = "TOPICMETADATA{:08d}"
+_PLACEHOLDER_PREFIX = "TOPICMETADATA"
+_PLACEHOLDER = _PLACEHOLDER_PREFIX + "{:08d}"
 """A plain scalar no other value of the skeleton can be (the file names end in .mcap)."""
 
 
@@ -66,9 +67,9 @@ class MetadataText:
         lines = []
         for line in skeleton.splitlines(keepends=True):
             head, sep, value = line.rstrip("\n").rpartition("topic_metadata: ")
-            if sep and value.startswith("TOPICMETADATA") and head.strip() in ("-", ""):
+            if sep and value.startswith(_PLACEHOLDER_PREFIX) and head.strip() in ("-", ""):
                 lines.append(f"{head}topic_metadata:\n")
-                lines.append(fragments[int(value[len("TOPICMETADATA") :])])
+                lines.append(fragments[int(value[len(_PLACEHOLDER_PREFIX) :])])
             else:
                 lines.append(line)
         return "".join(lines)
