@@ -18,6 +18,8 @@ Frames: O object, G a palm frame, S a collision primitive. Lengths in metres.
 
 from __future__ import annotations
 
+from functools import cached_property
+
 import numpy as np
 
 from handoff_core.closing import FingerCloser
@@ -55,7 +57,6 @@ class HanderObstacle:
         lo, hi = hull_O.min(axis=0), hull_O.max(axis=0)
         self.center_O = 0.5 * (lo + hi)
         self.radius = float(np.linalg.norm(hull_O - self.center_O, axis=1).max())
-        self._primitive_arrays: tuple | bool | None = False  # False: not built yet
 
     def primitive_arrays(self) -> tuple | None:
         """Its primitives in O for the compiled closing (`closing_kernels`): poses X_OS
@@ -64,11 +65,10 @@ class HanderObstacle:
         half-diagonal ball; None when it has mesh primitives (the numpy path serves).
         Built on first use and kept (the closing asks for them at every finger step);
         the arrays are shared, not to be written."""
-        if self._primitive_arrays is False:
-            self._primitive_arrays = self._build_primitive_arrays()
         return self._primitive_arrays
 
-    def _build_primitive_arrays(self) -> tuple | None:
+    @cached_property
+    def _primitive_arrays(self) -> tuple | None:
         prims = self.gripper.primitives
         if prims.mesh_idx.size:
             return None
