@@ -10,7 +10,7 @@ import pytest
 from handoff_core.errors import PlanningError
 from handoff_core.execution import ExecutionParams, HandoffExecutive
 from handoff_core.execution.codes import Phase
-from handoff_core.execution.executive import REAIM_ROUNDS
+from handoff_core.execution.receiver_phase import REAIM_ROUNDS
 from handoff_core.execution.records import PhaseRecord
 from handoff_core.motion.trajectory import Trajectory
 from handoff_core.motion.types import MotionResult

@@ -48,3 +48,18 @@ class HandoffFailure(enum.IntEnum):
     NO_RECEIVER_MOTION = 6
     OBJECT_DROPPED = 7
     PLACE_FAILED = 8
+
+
+HANDER, RECEIVER = "hander", "receiver"
+"""The scene arms the executive drives: the one that picks the object and hands it over,
+and the one that takes it and places it."""
+
+
+class PhaseFailedError(Exception):
+    """Ends the handoff in the current phase with a code, a text and numbers."""
+
+    def __init__(self, code: HandoffFailure, message: str, **numbers: float) -> None:
+        super().__init__(message)
+        self.code = code
+        self.message = message
+        self.numbers = numbers

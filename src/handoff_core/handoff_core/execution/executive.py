@@ -67,11 +67,13 @@ never touched (no PyBullet contact between any of their links during the whole r
 the object touched neither the table nor the floor between the lift-off and the place's
 descent (`monitor.StepMonitor`). Otherwise the handoff ends at the first failure with
 one `HandoffFailure` code, the phase, a text and the numbers.
+
+Steps 0-2 and the run are here; step 3 is `receiver_phase.ReceiverPhase`, steps 4 and 5
+`release_phase.ReleasePhase`, both mixins of `HandoffExecutive`.
 """
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -81,9 +83,8 @@ import numpy as np
 from handoff_core.algorithm1 import plan_handoff
 from handoff_core.errors import ExecutionCancelledError, HandoffError
 from handoff_core.execution.attached import HandModels, HandState
-from handoff_core.execution.choice import GraspChecks, Release
-from handoff_core.execution.codes import HandoffFailure, Phase
-from handoff_core.execution.contact_margin import rim_margin
+from handoff_core.execution.choice import GraspChecks
+from handoff_core.execution.codes import HANDER, RECEIVER, HandoffFailure, Phase, PhaseFailedError
 from handoff_core.execution.final_pose import final_pose_on_table, pose_error
 from handoff_core.execution.params import ExecutionParams
 from handoff_core.execution.placement import Placement, PlacementChooser
@@ -94,51 +95,23 @@ from handoff_core.execution.ports import (
     SimWorldPort,
     WorldPort,
 )
-from handoff_core.execution.receiver_port import (
-    LocalReceivers,
-    ReceiverPort,
-    ReceiverRequest,
-    displacement_in_palm,
-    warm_seeds,
-)
+from handoff_core.execution.receiver_phase import ReceiverPhase
+from handoff_core.execution.receiver_port import LocalReceivers, ReceiverPort
 from handoff_core.execution.records import HandoffResult, PhaseRecord
+from handoff_core.execution.release_phase import ReleasePhase
 from handoff_core.hander_planner import HanderPlanner
-from handoff_core.motion.pipeline import TRANSIT, MotionPlanner
+from handoff_core.motion.pipeline import MotionPlanner
 from handoff_core.motion.types import MotionResult, WorldState
 from handoff_core.objects import GraspObject, load_object
 from handoff_core.params import HanderParams, ReceiverParams
 from handoff_core.receiver_planner import ReceiverPlanner, moved_receivers
-from handoff_core.results import (
-    GraspResult,
-    HandoffPlan,
-    RankedGrasp,
-    ReceiverPair,
-    RejectionCode,
-)
+from handoff_core.results import HandoffPlan, RankedGrasp, RejectionCode
 from handoff_core.scene import Scene, load_scene
 from handoff_core.sim.trial import CLOSER_PRE_GRASP, approach_posture, blend_posture
-from handoff_core.transforms import angle_between, invert_pose, make_pose
-
-HANDER, RECEIVER = "hander", "receiver"
-
-COLLISION_REASONS = frozenset(
-    {
-        RejectionCode.GOAL_COLLISION,
-        RejectionCode.APPROACH_COLLISION,
-        RejectionCode.TRAJECTORY_COLLISION,
-    }
-)
-"""Motion failures that mean "there is an IK solution, but it collides"."""
+from handoff_core.transforms import invert_pose
 
 ProgressFn = Callable[[str, str], None]
 """(phase, text): a line of progress."""
-
-
-REAIM_LEVER = 0.05
-"""m: the lever that turns the receiver's palm target turn [rad] into a length for
-`ExecutionParams.reaim_tolerance` (a pad 5 cm from the palm axis)."""
-REAIM_ROUNDS = 3
-"""At most this many new motions re-aim the receiver at the creeping object."""
 
 LIFT_STEP = 0.01
 """How much lower [m] each further lift is tried when the full `lift_height` has no motion."""
@@ -152,16 +125,6 @@ def lift_heights(lift_height: float, min_fraction: float, step: float = LIFT_STE
     lowest = min_fraction * lift_height + step
     n = max(int(np.floor((lift_height - lowest) / step + 1e-9)), 0)
     return [round(lift_height - k * step, 9) for k in range(n + 1)]
-
-
-class PhaseFailedError(Exception):
-    """Ends the handoff in the current phase with a code, a text and numbers."""
-
-    def __init__(self, code: HandoffFailure, message: str, **numbers: float) -> None:
-        super().__init__(message)
-        self.code = code
-        self.message = message
-        self.numbers = numbers
 
 
 def plan_for_pose(
@@ -199,7 +162,7 @@ def plan_for_pose(
     )
 
 
-class HandoffExecutive:
+class HandoffExecutive(ReceiverPhase, ReleasePhase):
     """One executed handoff of one object; build, then `run()` once."""
 
     def __init__(
@@ -685,496 +648,6 @@ class HandoffExecutive:
         r.numbers["handoff_position_error"] = e_p
         r.numbers["handoff_rotation_error"] = e_r
         self._finish(f"object at the handoff pose within {100 * e_p:.1f} cm")
-
-    # ------------------------------------------------------------------ 3. receiver
-    def _receiver_grasp(self) -> None:
-        p, r = self.params, self._begin(Phase.RECEIVER_GRASP)
-        t = time.perf_counter()
-        # The object's pose is read from the simulator, in place of perception.
-        X_BO = self._X_B(RECEIVER, self.world.object_pose())
-        state = self._state(with_object=True)
-        hander = self._hand(HANDER, held=False)
-        rounds = p.receiver_rounds if p.replan_receivers else 1
-        chosen, attempts, later = None, [], []
-        n_candidates = n_placeable = 0
-        for round_ in range(rounds):
-            pairs = self._receiver_pairs(round_)
-            order, placeable, unreachable = self.checks.receiver_order(pairs, X_BO)
-            n_candidates += len(pairs)
-            n_placeable += placeable
-            attempts += [((round_, k), HandoffFailure.NONE, _NO_IK) for k in unreachable]
-            later += [(round_, k, pairs[k]) for k in order[placeable:]]
-            for k in order[:placeable]:
-                self._check_cancel()
-                chosen = self._try_receiver(pairs[k], (round_, k), X_BO, state, hander, attempts)
-                if chosen is not None:
-                    break
-            if chosen is not None:
-                break
-        for round_, k, pair in later if chosen is None else ():
-            chosen = self._try_receiver(pair, (round_, k), X_BO, state, hander, attempts)
-            if chosen is not None:
-                break
-        r.numbers.update(
-            planning_time=time.perf_counter() - t,
-            receiver_candidates=n_candidates,
-            placeable_candidates=n_placeable,
-            attempts=len(attempts),
-        )
-        if chosen is None:
-            raise self._no_receiver(attempts)
-        pair, q_pre, res = chosen
-        (round_, i), _, _ = attempts[-1]
-        self.result.receiver_index = r.numbers["receiver_index"] = i
-        self.result.receiver_round = r.numbers["receiver_round"] = round_
-        r.numbers["receiver_q_r"] = pair.pair_quality
-        r.numbers["receiver_rim_margin"] = self._rim_margin(pair)
-        self.pre_shape[RECEIVER] = q_pre
-        self._gripper(RECEIVER, q_pre)
-        self._approach_receiver(pair.receiver.X_OG, q_pre, res.trajectory, X_BO)
-        self._check_robots(HandoffFailure.RECEIVER_APPROACH_COLLISION, "receiver's approach")
-        self._gripper(RECEIVER)
-        self._wait(p.hold_time)
-        self._check_robots(HandoffFailure.RECEIVER_APPROACH_COLLISION, "receiver's closing")
-        self._check_support(HandoffFailure.OBJECT_DROPPED, "receiver's grasp")
-        if not self._contacts(RECEIVER):
-            raise PhaseFailedError(
-                HandoffFailure.RECEIVER_GRASP_FAILED,
-                "the receiver's fingers stalled without touching the object",
-            )
-        self._finish(
-            f"receiver grasp {i} (q_r {pair.pair_quality:.3f}) closed on "
-            f"{len(self._contacts(RECEIVER))} links",
-        )
-
-    def _approach_receiver(
-        self, X_OG: np.ndarray, q_pre: np.ndarray, trajectory, X_BO: np.ndarray
-    ) -> None:
-        """Move the receiver to its grasp X_OG (in O) along `trajectory`, planned for the
-        object at X_BO (its base frame), re-aimed at the object where it is each time the
-        receiver reaches a pre-grasp.
-
-        The object creeps in the hander's under-actuated fingers while the receiver
-        moves (traced on the large cylinder: 16 mm and 3 deg during one transit; the
-        receiver's thumb, arriving where its pad was planned to rest, pushed the object
-        5 cm along the hander's fingers and the receiver closed on nothing). When the
-        grasp's palm target has moved by more than `reaim_tolerance` [m] (or turned by
-        more than reaim_tolerance / REAIM_LEVER rad) since the motion was planned, the
-        receiver moves to the pre-grasp and approach of X_BO_now X_OG instead (a new
-        motion from where it is, both hands as they are), up to REAIM_ROUNDS times; the
-        last planned approach runs when the object has stopped moving, when a new motion
-        fails, or when the trajectory has no approach segment.
-        """
-        p, numbers = self.params, self.record.numbers
-        if not math.isfinite(p.reaim_tolerance) or trajectory.segment_time("approach") is None:
-            self._execute(RECEIVER, trajectory, "approach")
-            return
-        numbers["reaimed"] = 0.0
-        for round_ in range(REAIM_ROUNDS + 1):
-            self._execute(RECEIVER, trajectory.segment(TRANSIT), "transit")
-            X_BO_now = self._X_B(RECEIVER, self.world.object_pose())
-            shift, turn = displacement_in_palm(X_BO @ X_OG, X_BO_now @ X_OG)
-            numbers.update(reaim_shift=shift, reaim_turn=turn)
-            if round_ == REAIM_ROUNDS or max(shift, turn * REAIM_LEVER) <= p.reaim_tolerance:
-                break
-            hands = {RECEIVER: HandState(q_pre), HANDER: self._hand(HANDER, held=False)}
-            move = self._plan(
-                RECEIVER,
-                "pose",
-                X_BO_now @ X_OG,
-                self._state(with_object=True),
-                hands=hands,
-                approach_distance=p.approach_distance,
-            )
-            if not move.success or move.trajectory.segment_time("approach") is None:
-                break
-            trajectory, X_BO = move.trajectory, X_BO_now
-            numbers["reaimed"] = float(round_ + 1)
-        self._execute(RECEIVER, trajectory.segment("approach"), "approach")
-
-    def _try_receiver(
-        self,
-        pair: ReceiverPair,
-        label: tuple[int, int],
-        X_BO: np.ndarray,
-        state: WorldState,
-        hander: HandState,
-        attempts: list,
-    ) -> tuple[ReceiverPair, np.ndarray, MotionResult] | None:
-        """Plan the receiver to one grasp and check the pair's sweeps (module docstring).
-
-        Appends (label, failure code, result) to `attempts`; returns (pair, pre-shape,
-        result) when the grasp is usable, None otherwise.
-        """
-        self._check_cancel()
-        p = self.params
-        g = pair.receiver
-        gripper = self.hands.grippers[RECEIVER]
-        # the approach posture: the grasp's pre-shape, or fully open for a hand whose
-        # description says so (`GripperDescription.approach_open`, a parallel jaw)
-        q_pre = (
-            gripper.q_open.copy()
-            if gripper.approach_open
-            else gripper.joint_positions(g.amplitudes)
-        )
-        X_BG = X_BO @ g.X_OG
-        if p.receiver_avoids_hander:
-            hands, blind = {RECEIVER: HandState(q_pre), HANDER: hander}, ()
-        else:  # blind: the hander arm is no obstacle, the physics judges the approach
-            hands, blind = {RECEIVER: HandState(q_pre)}, (HANDER,)
-        res = self._plan(
-            RECEIVER,
-            "pose",
-            X_BG,
-            state,
-            hands=hands,
-            blind_to=blind,
-            approach_distance=p.approach_distance,
-        )
-        code = HandoffFailure.NONE
-        if res.success and p.receiver_avoids_hander:
-            positions = {HANDER: state.arm_positions[HANDER], RECEIVER: res.q_goal}
-            q_release = self.hands.grippers[HANDER].more_open(
-                hander.q_fingers, self.pre_shape[HANDER]
-            )
-            closed = HandState(g.q_fingers)
-            closing = self.checks.sweep_conflict(
-                RECEIVER, q_pre, g.q_fingers, {HANDER: hander}, positions
-            )
-            opening = self.checks.sweep_conflict(
-                HANDER, hander.q_fingers, q_release, {RECEIVER: closed}, positions
-            )
-            retreat = self.checks.retreat_conflict(q_release, closed, positions, state.X_WO)
-            curl = (
-                ""
-                if closing or opening or retreat
-                else self.checks.curl_conflict(g.q_fingers, q_release, positions)
-            )
-            if closing:
-                code = HandoffFailure.RECEIVER_APPROACH_COLLISION
-                res = MotionResult(
-                    False, RejectionCode.COLLISION_WITH_HANDER, f"closing collides: {closing}"
-                )
-            elif opening or retreat or curl:
-                code = HandoffFailure.HANDER_RETREAT_COLLISION
-                what = (
-                    f"the hander's opening collides: {opening}"
-                    if opening
-                    else f"the hander's retreat: {retreat}"
-                    if retreat
-                    else f"the receiver's fingers closing on at the release collide: {curl}"
-                )
-                res = MotionResult(False, RejectionCode.COLLISION_WITH_HANDER, what)
-        elif res.code in COLLISION_REASONS and p.receiver_avoids_hander:
-            # the hander in the way? the same request with the hander out of the scene
-            blind = self._plan(
-                RECEIVER,
-                "pose",
-                X_BG,
-                state,
-                hands={RECEIVER: HandState(q_pre)},
-                blind_to=(HANDER,),
-                approach_distance=p.approach_distance,
-            )
-            if blind.success:
-                code = HandoffFailure.RECEIVER_APPROACH_COLLISION
-        attempts.append((label, code, res))
-        return (pair, q_pre, res) if res.success else None
-
-    def _rim_margin(self, pair: ReceiverPair) -> float:
-        """How far the receiver grasp's touching pad contacts are from an edge of the
-        object's surface [m] (`contact_margin.rim_margin`)."""
-        g = pair.receiver
-        return rim_margin(self.obj.mesh, self.hands.grippers[RECEIVER], g.X_OG, g.q_fingers)
-
-    def _held_grasp(self, hand: HandState) -> GraspResult:
-        """The hander grasp as held (palm pose X_OG and finger joints measured), recording
-        how far the object moved in the palm from the planned grasp."""
-        planned = self.grasp.hander
-        shift, turn = displacement_in_palm(invert_pose(planned.X_OG), hand.X_GO)
-        self.result.object_shift_in_hand, self.result.object_turn_in_hand = shift, turn
-        return replace(planned, X_OG=invert_pose(hand.X_GO), q_fingers=hand.q_fingers)
-
-    def _receiver_pairs(self, round_: int = 0) -> list[ReceiverPair]:
-        """The receiver grasps to try, best first: Algorithm 1 steps 4-5 re-run for the
-        hander grasp as it is held (palm pose X_OG and finger joints measured in the
-        simulator, K_r = `k_replan`, seed `seed + round_`) through the receiver port, or
-        the plan's receivers (`replan_receivers` off). With `replan_warm` the first
-        search starts from the plan's receivers moved by the object's displacement in the
-        palm (`replan_fraction` of n_receiver iterations), later ones search cold; with
-        `replan_ik` the receiver arm's IK at the object's pose is checked in the search."""
-        p = self.params
-        hand = self._hand(HANDER, held=True)
-        held = self._held_grasp(hand)
-        if not p.replan_receivers:
-            self.result.receiver_sources.append("planned")
-            return list(self.grasp.receivers)
-        warm = ()
-        if p.replan_warm and round_ == 0 and self.grasp.receivers:
-            warm = warm_seeds(self.grasp.receivers, self.grasp.hander.X_OG, held.X_OG)
-        n = p.n_receiver
-        if warm:
-            n = max(int(p.replan_fraction * n), ReceiverParams().n_chains)
-        X_WO = self.world.object_pose()
-        X_WO_handoff = self.result.X_WO_handoff  # G of eq 3.8 where the hander presents it
-        p_WO = (self.scene.X_WO_handoff if X_WO_handoff is None else X_WO_handoff)[:3, 3]
-        reply = self.receivers.evaluate(
-            ReceiverRequest(
-                self.obj,
-                held,
-                ReceiverParams(
-                    n_iterations=n,
-                    k=p.k_replan,
-                    pool=2 * p.k_replan,
-                    seed=p.seed + round_,
-                    target_angle=angle_between(
-                        p_WO - self.scene.arm(HANDER).X_WB[:3, 3],
-                        p_WO - self.scene.arm(RECEIVER).X_WB[:3, 3],
-                    ),
-                    **{"object_density": p.sim.density, **p.receiver_overrides},
-                ),
-                warm,
-                X_WO if p.replan_ik else None,
-            )
-        )
-        self.result.receiver_sources.append("warm" if warm else "cold")
-        self.record.numbers[f"replan_{round_}_time"] = reply.seconds
-        self.record.numbers[f"replan_{round_}_iterations"] = n
-        if not reply.pairs and reply.reason:
-            self.progress(self.record.phase.value, f"receiver search {round_}: {reply.reason}")
-        return reply.pairs
-
-    @staticmethod
-    def _no_receiver(attempts: list[tuple[int, HandoffFailure, MotionResult]]) -> PhaseFailedError:
-        """The failure when no receiver grasp is usable: the code of the best-ranked grasp
-        that has a motion but collides, else NO_RECEIVER_MOTION."""
-        collided = [code for _, code, _ in attempts if code is not HandoffFailure.NONE]
-        first = sorted(attempts, key=lambda a: a[1] is HandoffFailure.NONE)  # collisions first
-        text = "; ".join(f"grasp {k} of search {n}: {res.message}" for (n, k), _, res in first[:3])
-        if collided:
-            return PhaseFailedError(
-                collided[0],
-                f"no usable receiver grasp: {len(collided)} of the {len(attempts)} tried have a "
-                f"motion but collide with the hander's arm or hand: {text}",
-                attempts=len(attempts),
-            )
-        return PhaseFailedError(
-            HandoffFailure.NO_RECEIVER_MOTION,
-            f"no receiver motion to any of the {len(attempts)} receiver grasps: {text}",
-            attempts=len(attempts),
-        )
-
-    # ------------------------------------------------------------------ 4. release
-    def _release_retreat(self) -> None:
-        p, r = self.params, self._begin(Phase.RELEASE_RETREAT)
-        self.world.hold(RECEIVER)
-        # open to the pre-shape the hander approached with: clear of the object and no
-        # wider (a joint that stalled more open stays), so the fingers sweep least
-        q_release = self.hands.grippers[HANDER].more_open(
-            self.world.finger_positions(HANDER), self.pre_shape[HANDER]
-        )
-        r.numbers["release_opening"] = self._open_until_free(HANDER, q_release)
-        self._wait(p.hold_time)
-        self._check_robots(HandoffFailure.HANDER_RETREAT_COLLISION, "hander's release")
-        if self.world.stats().support_touched or not self._contacts(RECEIVER):
-            raise PhaseFailedError(
-                HandoffFailure.RECEIVER_GRASP_FAILED,
-                "the receiver did not hold the object once the hander let go",
-            )
-        self._check_held(RECEIVER, HandoffFailure.RECEIVER_GRASP_FAILED, "hander's release")
-        hands = {HANDER: self._hand(HANDER, held=False), RECEIVER: self._hand(RECEIVER, held=False)}
-        X_BP, state = self._palm_back(HANDER, p.retreat_distance), self._state(with_object=True)
-        move = self._plan(HANDER, "cartesian", X_BP, state, hands=hands, segment="retreat")
-        if move.code is RejectionCode.CARTESIAN_IK:  # near a singularity: allow faster joints
-            move = self._plan(
-                HANDER,
-                "cartesian",
-                X_BP,
-                state,
-                hands=hands,
-                segment="retreat",
-                joint_step_scale=2.0,
-            )
-        if move.code is RejectionCode.CARTESIAN_IK:  # no straight line: any free path there
-            free = self._plan(HANDER, "pose", X_BP, state, hands=hands)
-            move = free if free.success else move
-        if move.success:
-            self._execute(HANDER, move.trajectory, "retreat")
-            self._check_robots(HandoffFailure.HANDER_RETREAT_COLLISION, "hander's retreat")
-        elif move.code is RejectionCode.CARTESIAN_IK:
-            self._receiver_withdraws(move.message)
-        else:
-            raise PhaseFailedError(
-                HandoffFailure.HANDER_RETREAT_COLLISION, f"no straight retreat: {move.message}"
-            )
-        r.numbers["receiver_withdrew"] = float(not move.success)
-        hands = {HANDER: self._hand(HANDER, held=False), RECEIVER: self._hand(RECEIVER, held=True)}
-        t = time.perf_counter()
-        home = self._plan(
-            HANDER,
-            "joints",
-            np.asarray(self.motion.arm(HANDER).home, dtype=float),
-            self._state(with_object=False),
-            hands=hands,
-        )
-        r.numbers["planning_time"] = time.perf_counter() - t
-        if not home.success:
-            raise PhaseFailedError(
-                HandoffFailure.NO_HANDER_MOTION, f"no path home for the hander: {home.message}"
-            )
-        self._execute(HANDER, home.trajectory, "home")
-        self._check_robots(HandoffFailure.HANDER_RETREAT_COLLISION, "hander's way home")
-        self._check_support(HandoffFailure.OBJECT_DROPPED, "hander's retreat")
-        self._check_held(RECEIVER, HandoffFailure.RECEIVER_GRASP_FAILED, "hander's retreat")
-        self._finish("hander released the object and went home")
-
-    def _receiver_withdraws(self, why: str) -> None:
-        """The hander has no straight retreat: the receiver takes the object away along its
-        own palm axis (the object attached, the open hander as obstacle)."""
-        hands = {HANDER: self._hand(HANDER, held=False), RECEIVER: self._hand(RECEIVER, held=True)}
-        move = self._plan(
-            RECEIVER,
-            "cartesian",
-            self._palm_back(RECEIVER, self.params.retreat_distance),
-            self._state(with_object=False),
-            hands=hands,
-            segment="withdraw",
-            **self._carry_scales(),
-        )
-        if not move.success:
-            code = (
-                HandoffFailure.NO_HANDER_MOTION
-                if move.code is RejectionCode.CARTESIAN_IK
-                else HandoffFailure.HANDER_RETREAT_COLLISION
-            )
-            raise PhaseFailedError(
-                code,
-                f"no straight retreat for the hander ({why}), and the receiver cannot "
-                f"withdraw the object: {move.message}",
-            )
-        self._execute(RECEIVER, move.trajectory, "withdraw")
-        self._check_robots(HandoffFailure.HANDER_RETREAT_COLLISION, "receiver's withdrawal")
-
-    # ------------------------------------------------------------------ 5. place
-    def _release(self, X_WO_final: np.ndarray | None = None) -> Release:
-        """Where the receiver lets go, for its hand as it holds the object now (at the
-        final pose X_WO_final, default: any pose equivalent to the scene's; a round
-        object at X_WO_final's place as it is held now, the hand kept as it is)."""
-        if X_WO_final is not None and self.checks.round:
-            X_WO_final = make_pose(self.world.object_pose()[:3, :3], X_WO_final[:3, 3])
-        release = self.checks.release_height(
-            self._hand(RECEIVER, held=True),
-            self.pre_shape[RECEIVER],
-            targets=None if X_WO_final is None else [X_WO_final],
-        )
-        if release is None:
-            raise PhaseFailedError(
-                HandoffFailure.PLACE_FAILED,
-                f"the receiver's hand cannot release the object within "
-                f"{100 * self.params.max_release_height:.0f} cm of the final pose without "
-                "touching the table (its fingers are under the object)",
-            )
-        return release
-
-    def _place(self) -> None:
-        p, r = self.params, self._begin(Phase.PLACE)
-        release = self._release()
-        X_WO_above = release.X_WO_final.copy()
-        X_WO_above[2, 3] += release.height + p.release_clearance + p.place_height
-        hand = self._hand(RECEIVER, held=True)
-        t = time.perf_counter()
-        result = self._plan(
-            RECEIVER,
-            "pose",
-            self._X_B(RECEIVER, X_WO_above @ invert_pose(hand.X_GO)),
-            self._state(with_object=False),
-            hands={RECEIVER: hand},
-            seeds=(release.q,),
-            **self._carry_scales(),
-        )
-        r.numbers["planning_time"] = time.perf_counter() - t
-        if not result.success:
-            raise PhaseFailedError(
-                HandoffFailure.NO_RECEIVER_MOTION,
-                f"no receiver motion above the final pose: {result.message}",
-            )
-        self._execute(RECEIVER, result.trajectory, "carry")
-        self._check_support(HandoffFailure.OBJECT_DROPPED, "receiver's carry")
-        self._check_held(RECEIVER, HandoffFailure.OBJECT_DROPPED, "receiver's carry")
-        self._check_robots(HandoffFailure.PLACE_FAILED, "receiver's carry")
-        # the object may have moved in the hand during the carry: release as it is held now
-        release = self._release(release.X_WO_final)
-        r.numbers["release_height"] = release.height
-        self.result.X_WO_target = release.X_WO_final
-        hand = self._hand(RECEIVER, held=True)
-        X_WO_release = release.X_WO_final.copy()
-        X_WO_release[2, 3] += release.height + p.release_clearance
-        X_BG_release = self._X_B(RECEIVER, X_WO_release @ invert_pose(hand.X_GO))
-        state, held = self._state(with_object=False), {RECEIVER: hand}
-        move = self._plan(
-            RECEIVER,
-            "cartesian",
-            X_BG_release,
-            state,
-            hands=held,
-            segment="descent",
-            **self._carry_scales(),
-        )
-        r.numbers["descent_straight"] = float(move.success)
-        if not move.success:  # no straight line down (IK branch, singularity): any free path
-            move = self._plan(
-                RECEIVER,
-                "pose",
-                X_BG_release,
-                state,
-                hands=held,
-                seeds=(release.q,),
-                **self._carry_scales(),
-            )
-        if not move.success:
-            raise PhaseFailedError(
-                HandoffFailure.NO_RECEIVER_MOTION, f"no descent to the release: {move.message}"
-            )
-        # the descent is the placing: from here the object may touch the table, and the
-        # descent stops where it does (a guarded move)
-        self.world.set_airborne(False)
-        self._execute(RECEIVER, move.trajectory, "descent", guard_support=True)
-        self._check_robots(HandoffFailure.PLACE_FAILED, "receiver's descent")
-        self.world.hold(None)
-        q_open = self.hands.grippers[RECEIVER].more_open(
-            self.world.finger_positions(RECEIVER), self.pre_shape[RECEIVER]
-        )
-        self._gripper(RECEIVER, q_open)
-        self._wait(p.hold_time)
-        move = self._plan(
-            RECEIVER,
-            "cartesian",
-            self._palm_back(RECEIVER, p.retreat_distance),
-            self._state(with_object=True),
-            hands={RECEIVER: self._hand(RECEIVER, held=False)},
-            segment="withdraw",
-        )
-        if move.success:  # a hand that cannot withdraw stays open where it is
-            self._execute(RECEIVER, move.trajectory, "withdraw")
-        r.numbers["withdrawn"] = float(move.success)
-        self._wait(p.place_settle_time)
-        self._check_robots(HandoffFailure.PLACE_FAILED, "place")
-        e_p, e_r = pose_error(
-            self.world.object_pose(), self.X_WO_target, self.checks.rotations, self.checks.round
-        )
-        r.numbers["position_error"] = e_p
-        r.numbers["rotation_error"] = e_r
-        if e_p > p.position_tolerance or e_r > p.rotation_tolerance:
-            raise PhaseFailedError(
-                HandoffFailure.PLACE_FAILED,
-                f"the object ended {100 * e_p:.1f} cm and {math.degrees(e_r):.1f} deg from the "
-                f"final pose (tolerances {100 * p.position_tolerance:.0f} cm, "
-                f"{math.degrees(p.rotation_tolerance):.0f} deg)",
-            )
-        self._finish(f"placed within {100 * e_p:.1f} cm and {math.degrees(e_r):.1f} deg")
-
-
-_NO_IK = MotionResult(False, RejectionCode.NO_IK, "no receiver IK solution for the palm pose")
 
 
 def run_handoff(
