@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from handoff_core import kernels
 from handoff_core.cost_models import HanderCostModel, ReceiverCostModel
 from handoff_core.errors import PlanningError
 from handoff_core.grasp_state import GraspStateSpace
@@ -370,3 +371,28 @@ def test_closing_on_a_mesh_is_that_of_the_exact_query(scene_planner):
         for u, v in zip(c_fast, c_ref, strict=True):
             np.testing.assert_array_equal(u.p_OC, v.p_OC)
             np.testing.assert_array_equal(u.n_OC, v.n_OC)
+
+
+def test_vertex_grid_scan_gives_the_full_scan_c_v_to_the_bit():
+    """c_v (eq 3.4) from a cell's candidates, scanned nearest to the cell's centre first
+    and stopped once none can be nearer, is the full scan's to the bit: points near the
+    surface, in the grid's padding and outside the grid, on two meshes."""
+    rng = np.random.default_rng(3)
+    for obj in (load_object("sphere"), load_object("small_cylinder")):
+        grid = obj.vertex_grid(8)
+        assert grid is not None and np.all(np.diff(grid.dist[: grid.indptr[1]]) >= 0)
+        radius = float(np.max(np.linalg.norm(obj.vertices, axis=1)))
+        directions = rng.normal(size=(3000, 3))
+        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        p_O = directions * rng.uniform(0.0, radius + 0.15, (3000, 1))
+        p_O = np.ascontiguousarray(p_O.reshape(500, 6, 3))
+        n_O = np.ascontiguousarray(np.broadcast_to([0.0, 0.0, 1.0], p_O.shape))
+        ks = obj.kernel_shape
+        args = (int(ks.kind), ks.prm, ks.table, np.ascontiguousarray(obj.vertices), 8,
+                np.zeros((0, 2), dtype=np.int64), np.array([0.0, 0.0, 1.0, 0.0]))  # fmt: skip
+        gridded = kernels.hander_costs(p_O, n_O, *args, grid.prm, grid.indptr, grid.rows, grid.dist)
+        none = np.zeros(0, dtype=np.int64)
+        full = kernels.hander_costs(p_O, n_O, *args, np.zeros(7), none, none, np.zeros(0))
+        np.testing.assert_array_equal(gridded[0], full[0])
+        inside = [kernels._cell_of(*p, grid.prm)[0] >= 0 for p in p_O.reshape(-1, 3)]
+        assert 0.2 < np.mean(inside) < 0.95  # both paths taken

@@ -98,9 +98,9 @@ class HanderCostModel:
         grid = self.obj.vertex_grid(self.vertex_k) if self.weights.k_c > 0 else None
         if grid is None:
             none = np.zeros(0, dtype=np.int64)
-            self._vertex_grid = (np.zeros(7), none, none)
+            self._vertex_grid = (np.zeros(7), none, none, np.zeros(0))
         else:
-            self._vertex_grid = (f8(grid.prm), i8(grid.indptr), i8(grid.rows))
+            self._vertex_grid = (f8(grid.prm), i8(grid.indptr), i8(grid.rows), f8(grid.dist))
         if self.table_O is None:
             self._table_args = (False, np.zeros(3), 0.0)
         else:

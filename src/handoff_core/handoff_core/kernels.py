@@ -320,24 +320,31 @@ def _angle(ux, uy, uz, vx, vy, vz):
 
 @njit(cache=True)
 def _cell_of(x, y, z, gprm):
-    """The row of the grid cell holding (x, y, z), or -1 outside (gprm = origin, cell, n)."""
+    """(the row of the grid cell holding (x, y, z), or -1 outside; the point's distance
+    [m] from that cell's centre) for gprm = origin, cell, n."""
     h = gprm[3]
     i = math.floor((x - gprm[0]) / h)
     j = math.floor((y - gprm[1]) / h)
     k = math.floor((z - gprm[2]) / h)
     nx, ny, nz = int(gprm[4]), int(gprm[5]), int(gprm[6])
     if i < 0 or j < 0 or k < 0 or i >= nx or j >= ny or k >= nz:
-        return -1
-    return (i * ny + j) * nz + k
+        return -1, 0.0
+    dx = x - (gprm[0] + (i + 0.5) * h)
+    dy = y - (gprm[1] + (j + 0.5) * h)
+    dz = z - (gprm[2] + (k + 0.5) * h)
+    return (i * ny + j) * nz + k, math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
 @njit(cache=True)
 def vertex_candidates(centres, vertices, k, slack):
-    """Per cell centre c: the vertices v with |c - v| <= d_k(c) + slack, as (indptr, rows).
+    """Per cell centre c: the vertices v with |c - v| <= d_k(c) + slack, nearest to c
+    first, as (indptr, rows, their distances |c - v| [m]).
 
     d_k(c) is the distance from c to its k-th nearest vertex; with `slack` twice the
     cell's half diagonal r they include the k nearest vertices of every point q of the
-    cell (|q - v| <= d_k(q) <= d_k(c) + r gives |c - v| <= d_k(c) + 2r).
+    cell (|q - v| <= d_k(q) <= d_k(c) + r gives |c - v| <= d_k(c) + 2r). Sorted by
+    |c - v|, a scan for q can stop at the first candidate with |c - v| - |q - c| above
+    q's k-th distance so far: that one and every later one are farther from q.
     """
     m, nv = centres.shape[0], vertices.shape[0]
     counts = np.zeros(m, dtype=np.int64)
@@ -368,26 +375,37 @@ def vertex_candidates(centres, vertices, k, slack):
     for i in range(m):
         indptr[i + 1] = indptr[i] + counts[i]
     rows = np.empty(indptr[m], dtype=np.int64)
+    dist = np.empty(indptr[m])
     for i in range(m):
         c = indptr[i]
         for v in range(nv):
             dx = centres[i, 0] - vertices[v, 0]
             dy = centres[i, 1] - vertices[v, 1]
             dz = centres[i, 2] - vertices[v, 2]
-            if math.sqrt(dx * dx + dy * dy + dz * dz) <= limits[i]:
+            dv = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if dv <= limits[i]:
                 rows[c] = v
+                dist[c] = dv
                 c += 1
-    return indptr, rows
+        lo, hi = indptr[i], indptr[i + 1]
+        order = np.argsort(dist[lo:hi], kind="mergesort")
+        rows[lo:hi] = rows[lo:hi][order]
+        dist[lo:hi] = dist[lo:hi][order]
+    return indptr, rows, dist
 
 
 @njit(cache=True)
-def hander_costs(p_O, n_O, kind, prm, table, vertices, vertex_k, pairs, weights, gprm, gptr, grows):
+def hander_costs(
+    p_O, n_O, kind, prm, table, vertices, vertex_k, pairs, weights, gprm, gptr, grows, gdist
+):  # fmt: skip
     """Eq 3.1 C_h `(B,)` of contacts p_OC, n_OC `(B, nc, 3)` (heuristics.hander_cost).
 
     weights = (k_d, k_a, k_c, k_o); c_v sums the `vertex_k` nearest of `vertices`,
     among the candidates of the contact's cell of the vertex grid (gprm = origin, cell,
-    shape; `vertex_candidates` gptr, grows) or, outside it or without a grid (empty
-    gptr), all of them. Exact either way. Also returns the outward normals n_OS.
+    shape; `vertex_candidates` gptr, grows, gdist), scanned nearest to the cell's centre
+    first until none can be nearer, or, outside it or without a grid (empty gptr), all
+    of them. Exact either way: the same k smallest distances, so the same c_v to the
+    bit. Also returns the outward normals n_OS.
     """
     B, nc = p_O.shape[0], p_O.shape[1]
     k_d, k_a, k_c, k_o = weights[0], weights[1], weights[2], weights[3]
@@ -405,12 +423,15 @@ def hander_costs(p_O, n_O, kind, prm, table, vertices, vertex_k, pairs, weights,
             c_d += abs(r[6])
             c_a += _angle(n_O[b, i, 0], n_O[b, i, 1], n_O[b, i, 2], -r[3], -r[4], -r[5])
             if k_c > 0:
-                cell = -1
+                cell, dq = -1, 0.0
                 if grid:
-                    cell = _cell_of(p_O[b, i, 0], p_O[b, i, 1], p_O[b, i, 2], gprm)
+                    cell, dq = _cell_of(p_O[b, i, 0], p_O[b, i, 1], p_O[b, i, 2], gprm)
                 lo, hi = (gptr[cell], gptr[cell + 1]) if cell >= 0 else (0, vertices.shape[0])
                 m = 0
+                reach = np.inf  # no later candidate of the cell is nearer than this
                 for r in range(lo, hi):
+                    if cell >= 0 and gdist[r] - dq > reach:
+                        break
                     v = grows[r] if cell >= 0 else r
                     dx = p_O[b, i, 0] - vertices[v, 0]
                     dy = p_O[b, i, 1] - vertices[v, 1]
@@ -425,6 +446,8 @@ def hander_costs(p_O, n_O, kind, prm, table, vertices, vertex_k, pairs, weights,
                         best[j] = best[j - 1]
                         j -= 1
                     best[j] = d2
+                    if m == vertex_k:  # with a margin for the rounding of the distances
+                        reach = math.sqrt(best[m - 1]) * (1.0 + 1e-9) + 1e-12
                 for j in range(vertex_k):
                     c_v += math.sqrt(best[j]) * (1.0 / (j + 1))
         cost = k_d * c_d + k_a * c_a
@@ -760,7 +783,7 @@ def _compile_all() -> None:
     for kind, prm, table in shapes:
         empty = np.zeros(0, dtype=np.int64)
         gprm = np.array([0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0])
-        for grid in ((empty, empty), vertex_candidates(f8((1, 3)), f8((3, 3)), 2, 0.1)):
+        for grid in ((empty, empty, f8(0)), vertex_candidates(f8((1, 3)), f8((3, 3)), 2, 0.1)):
             hander_costs(p_O, n_O, kind, prm, table, f8((3, 3)), 2, pairs, np.ones(4), gprm, *grid)
         closest_points(kind, prm, table, f8((2, 3)))
         receiver_costs(f8(2), f8((6, 3)), p_O, f8(3), X, 1.0, 1.0, 1.0)

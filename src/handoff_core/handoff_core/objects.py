@@ -629,7 +629,8 @@ class VertexGrid:
     vertices instead of all of them; exact. The grid covers the bounding box grown by
     `VERTEX_GRID_PAD`; outside it the kernel scans every vertex.
 
-    prm `(7,)` = origin [m], cell [m], cells along x, y, z; indptr, rows: the candidates.
+    prm `(7,)` = origin [m], cell [m], cells along x, y, z; indptr, rows: the candidates,
+    nearest to the cell's centre first; dist: their distances from it [m].
     """
 
     def __init__(self, vertices: np.ndarray, lo: np.ndarray, hi: np.ndarray, k: int):
@@ -643,7 +644,7 @@ class VertexGrid:
         v = np.ascontiguousarray(vertices, dtype=float)
         self.k = int(k)
         self.prm = np.array([*lo, cell, *shape], dtype=float)
-        self.indptr, self.rows = kernels.vertex_candidates(centres, v, self.k, slack)
+        self.indptr, self.rows, self.dist = kernels.vertex_candidates(centres, v, self.k, slack)
 
 
 class MeshSdf:
