@@ -374,17 +374,26 @@ def test_closing_on_a_mesh_is_that_of_the_exact_query(scene_planner):
 
 
 def test_vertex_grid_scan_gives_the_full_scan_c_v_to_the_bit():
-    """c_v (eq 3.4) from a cell's candidates, scanned nearest to the cell's centre first
-    and stopped once none can be nearer, is the full scan's to the bit: points near the
-    surface, in the grid's padding and outside the grid, on two meshes."""
+    """c_v (eq 3.4) from a cell's candidates, nearest to the cell's centre first and
+    those that cannot be nearer skipped, is the full scan's to the bit: points near the
+    surface, in the grid's padding and outside the grid, on three meshes, one dense
+    enough to have crowded cells (only their k nearest first, `SORTED_CANDIDATES`)."""
     rng = np.random.default_rng(3)
-    for obj in (load_object("sphere"), load_object("small_cylinder")):
+    dense = trimesh.creation.icosphere(subdivisions=4, radius=0.05)
+    dense.vertices *= [1.0, 0.8, 0.6]
+    objects = [load_object("sphere"), load_object("small_cylinder")]
+    objects.append(object_from_mesh(dense.vertices, dense.faces, "dense ellipsoid"))
+    kinds = set()
+    for obj in objects:
         grid = obj.vertex_grid(8)
-        assert grid is not None and np.all(np.diff(grid.dist[: grid.indptr[1]]) >= 0)
+        assert grid is not None
+        first = grid.dist[: grid.indptr[1]]
+        assert np.array_equal(first[:8], np.sort(first)[:8])  # the 8 nearest first
         radius = float(np.max(np.linalg.norm(obj.vertices, axis=1)))
         directions = rng.normal(size=(3000, 3))
         directions /= np.linalg.norm(directions, axis=1, keepdims=True)
         p_O = directions * rng.uniform(0.0, radius + 0.15, (3000, 1))
+        p_O[:300] = obj.vertices[rng.integers(0, len(obj.vertices), 300)]  # exact ties
         p_O = np.ascontiguousarray(p_O.reshape(500, 6, 3))
         n_O = np.ascontiguousarray(np.broadcast_to([0.0, 0.0, 1.0], p_O.shape))
         ks = obj.kernel_shape
@@ -392,7 +401,11 @@ def test_vertex_grid_scan_gives_the_full_scan_c_v_to_the_bit():
                 np.zeros((0, 2), dtype=np.int64), np.array([0.0, 0.0, 1.0, 0.0]))  # fmt: skip
         gridded = kernels.hander_costs(p_O, n_O, *args, grid.prm, grid.indptr, grid.rows, grid.dist)
         none = np.zeros(0, dtype=np.int64)
-        full = kernels.hander_costs(p_O, n_O, *args, np.zeros(7), none, none, np.zeros(0))
+        no_rows, no_dist = np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.float32)
+        full = kernels.hander_costs(p_O, n_O, *args, np.zeros(7), none, no_rows, no_dist)
         np.testing.assert_array_equal(gridded[0], full[0])
-        inside = [kernels._cell_of(*p, grid.prm)[0] >= 0 for p in p_O.reshape(-1, 3)]
-        assert 0.2 < np.mean(inside) < 0.95  # both paths taken
+        cells = [kernels._cell_of(*p, grid.prm)[0] for p in p_O.reshape(-1, 3)]
+        assert 0.2 < np.mean([c >= 0 for c in cells]) < 0.95  # inside and outside the grid
+        counts = np.diff(grid.indptr)[[c for c in cells if c >= 0]]
+        kinds |= set(counts <= kernels.SORTED_CANDIDATES)
+    assert kinds == {True, False}  # sorted cells and crowded ones were both scanned

@@ -98,9 +98,14 @@ class HanderCostModel:
         grid = self.obj.vertex_grid(self.vertex_k) if self.weights.k_c > 0 else None
         if grid is None:
             none = np.zeros(0, dtype=np.int64)
-            self._vertex_grid = (np.zeros(7), none, none, np.zeros(0))
+            self._vertex_grid = (
+                np.zeros(7),
+                none,
+                np.zeros(0, dtype=np.int32),
+                np.zeros(0, dtype=np.float32),
+            )
         else:
-            self._vertex_grid = (f8(grid.prm), i8(grid.indptr), i8(grid.rows), f8(grid.dist))
+            self._vertex_grid = (f8(grid.prm), i8(grid.indptr), grid.rows, grid.dist)
         if self.table_O is None:
             self._table_args = (False, np.zeros(3), 0.0)
         else:

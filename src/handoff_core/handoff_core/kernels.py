@@ -335,6 +335,12 @@ def _cell_of(x, y, z, gprm):
     return (i * ny + j) * nz + k, math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
+SORTED_CANDIDATES = 256
+"""A vertex grid cell with at most this many candidates keeps them sorted by their
+distance from its centre (`vertex_candidates`), so `hander_costs` stops at the first
+that cannot be nearer."""
+
+
 @njit(cache=True)
 def vertex_candidates(centres, vertices, k, slack):
     """Per cell centre c: the vertices v with |c - v| <= d_k(c) + slack, nearest to c
@@ -342,9 +348,12 @@ def vertex_candidates(centres, vertices, k, slack):
 
     d_k(c) is the distance from c to its k-th nearest vertex; with `slack` twice the
     cell's half diagonal r they include the k nearest vertices of every point q of the
-    cell (|q - v| <= d_k(q) <= d_k(c) + r gives |c - v| <= d_k(c) + 2r). Sorted by
-    |c - v|, a scan for q can stop at the first candidate with |c - v| - |q - c| above
-    q's k-th distance so far: that one and every later one are farther from q.
+    cell (|q - v| <= d_k(q) <= d_k(c) + r gives |c - v| <= d_k(c) + 2r). A scan for q
+    may skip any candidate with |c - v| - |q - c| above its k-th distance so far (|q - v|
+    is at least that). A cell of at most `SORTED_CANDIDATES` has them all sorted by
+    |c - v|, so the scan stops at the first it may skip; a larger one (a dense mesh,
+    whose sort would cost seconds) only its k nearest first. The distances are kept as
+    float32 (within 2^-24 relative of the float64 ones), rows as int32.
     """
     m, nv = centres.shape[0], vertices.shape[0]
     counts = np.zeros(m, dtype=np.int64)
@@ -374,8 +383,8 @@ def vertex_candidates(centres, vertices, k, slack):
     indptr = np.zeros(m + 1, dtype=np.int64)
     for i in range(m):
         indptr[i + 1] = indptr[i] + counts[i]
-    rows = np.empty(indptr[m], dtype=np.int64)
-    dist = np.empty(indptr[m])
+    rows = np.empty(indptr[m], dtype=np.int32)  # 4 + 4 bytes a candidate
+    dist = np.empty(indptr[m], dtype=np.float32)
     for i in range(m):
         c = indptr[i]
         for v in range(nv):
@@ -388,9 +397,18 @@ def vertex_candidates(centres, vertices, k, slack):
                 dist[c] = dv
                 c += 1
         lo, hi = indptr[i], indptr[i + 1]
-        order = np.argsort(dist[lo:hi], kind="mergesort")
-        rows[lo:hi] = rows[lo:hi][order]
-        dist[lo:hi] = dist[lo:hi][order]
+        if hi - lo <= SORTED_CANDIDATES:  # all of them by their distance from c
+            order = np.argsort(dist[lo:hi], kind="mergesort")
+            rows[lo:hi] = rows[lo:hi][order]
+            dist[lo:hi] = dist[lo:hi][order]
+            continue
+        for j in range(lo, min(lo + k, hi)):  # the k nearest to c first, in order
+            near = j
+            for t in range(j + 1, hi):
+                if dist[t] < dist[near]:
+                    near = t
+            rows[j], rows[near] = rows[near], rows[j]
+            dist[j], dist[near] = dist[near], dist[j]
     return indptr, rows, dist
 
 
@@ -402,10 +420,11 @@ def hander_costs(
 
     weights = (k_d, k_a, k_c, k_o); c_v sums the `vertex_k` nearest of `vertices`,
     among the candidates of the contact's cell of the vertex grid (gprm = origin, cell,
-    shape; `vertex_candidates` gptr, grows, gdist), scanned nearest to the cell's centre
-    first until none can be nearer, or, outside it or without a grid (empty gptr), all
-    of them. Exact either way: the same k smallest distances, so the same c_v to the
-    bit. Also returns the outward normals n_OS.
+    shape; `vertex_candidates` gptr, grows, gdist; those that cannot be nearer than the
+    k-th so far skipped by their distance from the cell's centre, the rest of a sorted
+    cell with them), or, outside it or without a grid (empty gptr), all of them. Exact
+    either way: the same k smallest distances, so the same c_v to the bit. Also returns
+    the outward normals n_OS.
     """
     B, nc = p_O.shape[0], p_O.shape[1]
     k_d, k_a, k_c, k_o = weights[0], weights[1], weights[2], weights[3]
@@ -427,11 +446,15 @@ def hander_costs(
                 if grid:
                     cell, dq = _cell_of(p_O[b, i, 0], p_O[b, i, 1], p_O[b, i, 2], gprm)
                 lo, hi = (gptr[cell], gptr[cell + 1]) if cell >= 0 else (0, vertices.shape[0])
+                sorted_cell = hi - lo <= SORTED_CANDIDATES
                 m = 0
-                reach = np.inf  # no later candidate of the cell is nearer than this
+                reach = np.inf  # a candidate farther than this from q cannot enter
                 for r in range(lo, hi):
-                    if cell >= 0 and gdist[r] - dq > reach:
-                        break
+                    # gdist is float32: 1e-7 relative covers its rounding (2^-24)
+                    if cell >= 0 and gdist[r] * (1.0 - 1e-7) - dq > reach:
+                        if sorted_cell:  # and every later one
+                            break
+                        continue
                     v = grows[r] if cell >= 0 else r
                     dx = p_O[b, i, 0] - vertices[v, 0]
                     dy = p_O[b, i, 1] - vertices[v, 1]
@@ -783,7 +806,8 @@ def _compile_all() -> None:
     for kind, prm, table in shapes:
         empty = np.zeros(0, dtype=np.int64)
         gprm = np.array([0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0])
-        for grid in ((empty, empty, f8(0)), vertex_candidates(f8((1, 3)), f8((3, 3)), 2, 0.1)):
+        no_grid = (empty, np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.float32))
+        for grid in (no_grid, vertex_candidates(f8((1, 3)), f8((3, 3)), 2, 0.1)):
             hander_costs(p_O, n_O, kind, prm, table, f8((3, 3)), 2, pairs, np.ones(4), gprm, *grid)
         closest_points(kind, prm, table, f8((2, 3)))
         receiver_costs(f8(2), f8((6, 3)), p_O, f8(3), X, 1.0, 1.0, 1.0)

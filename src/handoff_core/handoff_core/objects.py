@@ -630,7 +630,8 @@ class VertexGrid:
     `VERTEX_GRID_PAD`; outside it the kernel scans every vertex.
 
     prm `(7,)` = origin [m], cell [m], cells along x, y, z; indptr, rows: the candidates,
-    nearest to the cell's centre first; dist: their distances from it [m].
+    nearest to the cell's centre first (all of them, or the k nearest in a crowded cell,
+    `kernels.SORTED_CANDIDATES`); dist: their distances from it [m].
     """
 
     def __init__(self, vertices: np.ndarray, lo: np.ndarray, hi: np.ndarray, k: int):
