@@ -139,7 +139,12 @@ class HeuristicWeights:
       Table 5.1 (8 corner vertices, k = 8), moving a contact from mid-face to
       a corner lowers c_v by 3.2 cm, i.e. 0.5 per contact, as much as 5 mm of
       distance: it picks among close-fitting grasps but cannot pull the
-      fingers off the surface;
+      fingers off the surface. Not so on the 225 mm large box: c_v grows with
+      the object, and of the 38 that eq 3.1 gives a top-down grasp across its
+      width that closes with all six pads on the sides (epsilon 0.12), c_v
+      makes 30, against the annealer's 25-30 for the states it settles on, whose
+      closing mostly lacks force closure (k_c = 3 /m did not change its executed
+      handoffs: 0 of 36 either way, stop 34's closing note);
     - `k_o` = 1 /rad: antipodal (pi) vs adjacent (pi/2) faces differ by 1.6
       per pair, about the cost of 1.5 cm of distance;
     - `k_dg` = 2 /m: a 3 x 3 contact pair set moved 5 cm apart gains ~0.9;
