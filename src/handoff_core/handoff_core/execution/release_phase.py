@@ -16,9 +16,7 @@ import numpy as np
 from handoff_core.execution.choice import Release
 from handoff_core.execution.codes import HANDER, RECEIVER, HandoffFailure, Phase, PhaseFailedError
 from handoff_core.execution.final_pose import pose_error
-from handoff_core.results import (
-    RejectionCode,
-)
+from handoff_core.results import RejectionCode
 from handoff_core.transforms import invert_pose, make_pose
 
 
