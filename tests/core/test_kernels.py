@@ -400,9 +400,7 @@ def test_vertex_grid_scan_gives_the_full_scan_c_v_to_the_bit():
         args = (int(ks.kind), ks.prm, ks.table, np.ascontiguousarray(obj.vertices), 8,
                 np.zeros((0, 2), dtype=np.int64), np.array([0.0, 0.0, 1.0, 0.0]))  # fmt: skip
         gridded = kernels.hander_costs(p_O, n_O, *args, grid.prm, grid.indptr, grid.rows, grid.dist)
-        none = np.zeros(0, dtype=np.int64)
-        no_rows, no_dist = np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.float32)
-        full = kernels.hander_costs(p_O, n_O, *args, np.zeros(7), none, no_rows, no_dist)
+        full = kernels.hander_costs(p_O, n_O, *args, *kernels.NO_VERTEX_GRID)
         np.testing.assert_array_equal(gridded[0], full[0])
         cells = [kernels._cell_of(*p, grid.prm)[0] for p in p_O.reshape(-1, 3)]
         assert 0.2 < np.mean([c >= 0 for c in cells]) < 0.95  # inside and outside the grid

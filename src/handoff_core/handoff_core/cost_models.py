@@ -97,13 +97,7 @@ class HanderCostModel:
         self._vertices = f8(self.obj.vertices)
         grid = self.obj.vertex_grid(self.vertex_k) if self.weights.k_c > 0 else None
         if grid is None:
-            none = np.zeros(0, dtype=np.int64)
-            self._vertex_grid = (
-                np.zeros(7),
-                none,
-                np.zeros(0, dtype=np.int32),
-                np.zeros(0, dtype=np.float32),
-            )
+            self._vertex_grid = kernels.NO_VERTEX_GRID
         else:
             self._vertex_grid = (f8(grid.prm), i8(grid.indptr), grid.rows, grid.dist)
         if self.table_O is None:

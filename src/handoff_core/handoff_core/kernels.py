@@ -339,6 +339,12 @@ SORTED_CANDIDATES = 256
 """A vertex grid cell with at most this many candidates keeps them sorted by their
 distance from its centre (`vertex_candidates`), so `hander_costs` stops at the first
 that cannot be nearer."""
+NO_VERTEX_GRID = (
+    np.zeros(7), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int32),
+    np.zeros(0, dtype=np.float32),
+)  # fmt: skip
+"""`hander_costs`' gprm, gptr, grows, gdist without a grid (every vertex scanned), of the
+types `vertex_candidates` gives, so both share one compiled signature."""
 
 
 @njit(cache=True)
@@ -804,11 +810,9 @@ def _compile_all() -> None:
         (SHAPE_GRID, np.array([0.0, 0.0, 0.0, 1.0, 2.0, 2.0, 2.0]), np.ones((8, 4))),
     ]
     for kind, prm, table in shapes:
-        empty = np.zeros(0, dtype=np.int64)
         gprm = np.array([0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0])
-        no_grid = (empty, np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.float32))
-        for grid in (no_grid, vertex_candidates(f8((1, 3)), f8((3, 3)), 2, 0.1)):
-            hander_costs(p_O, n_O, kind, prm, table, f8((3, 3)), 2, pairs, np.ones(4), gprm, *grid)
+        for grid in (NO_VERTEX_GRID, (gprm, *vertex_candidates(f8((1, 3)), f8((3, 3)), 2, 0.1))):
+            hander_costs(p_O, n_O, kind, prm, table, f8((3, 3)), 2, pairs, np.ones(4), *grid)
         closest_points(kind, prm, table, f8((2, 3)))
         receiver_costs(f8(2), f8((6, 3)), p_O, f8(3), X, 1.0, 1.0, 1.0)
         collisions(
