@@ -22,8 +22,8 @@ from handoff_core.place_clearance import place_planes
 from handoff_core.transforms import make_pose
 
 
-@pytest.fixture(scope="module")
-def costs() -> dict[str, HanderCostModel]:
+def cost_models() -> dict[str, HanderCostModel]:
+    """The hander's and the receiver's cost models on the standing small cylinder."""
     obj, gripper = load_object("small_cylinder"), load_gripper(config_path("grippers/kg3.yaml"))
     space = GraspStateSpace.for_grasp(obj, gripper)
     table_O = (np.array([0.0, 0.0, 1.0]), -0.0325)  # the cylinder standing on the table
@@ -38,6 +38,11 @@ def costs() -> dict[str, HanderCostModel]:
         "hander": HanderCostModel(obj, gripper, space, HeuristicWeights(), 8, table_O),
         "receiver": receiver,
     }
+
+
+@pytest.fixture(scope="module")
+def costs() -> dict[str, HanderCostModel]:
+    return cost_models()
 
 
 @pytest.fixture(scope="module")
@@ -127,3 +132,51 @@ def test_other_cost_models_take_the_step_by_step_loop(cost, costs):
         cost.obj, cost.gripper, cost.space, cost.weights, 8, cost.table_O, backend="numpy"
     )
     assert numpy.fused_args() is None
+
+
+def anneal_with_threads(cost: HanderCostModel, n_threads: int, monkeypatch) -> tuple:
+    """A checked run (`run`, seed 5) with `batch_steps` given `n_threads`; returns the
+    result and the thread counts the calls were given."""
+    given: list[int] = []
+    steps = ab.batch_steps
+
+    def recorded(*args):
+        given.append(args[-1])
+        return steps(*args)
+
+    with monkeypatch.context() as patch:
+        patch.setattr(ab, "batch_steps", recorded)
+        patch.setattr(ab, "kernel_threads", lambda: n_threads)
+        return run(cost, True, 5, [], 32, True), given
+
+
+@pytest.mark.parametrize("model", ["hander", "receiver"])
+def test_a_step_split_over_threads_is_the_serial_step(costs, model, monkeypatch):
+    serial, given_1 = anneal_with_threads(costs[model], 1, monkeypatch)
+    split, given_2 = anneal_with_threads(costs[model], 2, monkeypatch)
+    assert set(given_1) == {1} and set(given_2) == {2} and given_2
+    np.testing.assert_array_equal(split.states, serial.states)
+    np.testing.assert_array_equal(split.costs, serial.costs)
+    np.testing.assert_array_equal(split.history_best, serial.history_best)
+    np.testing.assert_array_equal(split.avoid_list, serial.avoid_list)
+    assert (split.n_checks, split.n_jumps) == (serial.n_checks, serial.n_jumps)
+
+
+def _forked_run(model: str) -> tuple:
+    """In a forked worker: its thread count and the costs of a checked run."""
+    return ab.kernel_threads(), run(cost_models()[model], True, 5, [], 32, True).costs
+
+
+def test_a_process_forked_after_a_split_step_steps_serially(costs, monkeypatch):
+    """GNU OpenMP is not fork-safe: numba terminates a forked process that starts a
+    parallel region once its parent ran one (Algorithm 1's receiver workers)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    split, _ = anneal_with_threads(costs["hander"], 2, monkeypatch)  # a parallel region here
+    assert ab.kernel_threads() >= 1
+    fork = multiprocessing.get_context("fork")
+    with ProcessPoolExecutor(1, mp_context=fork) as pool:  # a terminated worker raises here
+        threads, child_costs = pool.submit(_forked_run, "hander").result(timeout=300)
+    assert threads == 1
+    np.testing.assert_array_equal(child_costs, split.costs)

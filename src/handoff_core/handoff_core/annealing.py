@@ -500,6 +500,7 @@ def anneal(
     tested_all = np.zeros(B, dtype=np.int64)
     hit_all = np.zeros(B, dtype=np.int64)
     fused = _fused_args(cost_fn, feasible_fn)
+    n_threads = ab.kernel_threads() if fused is not None else 1
     block_proposals, block_offers = np.empty((B, D)), np.empty(B)
     step = 1
     while step <= n_steps:
@@ -514,7 +515,7 @@ def anneal(
                 pending, jump_states, T_acc, jumped_all, moved_all, tested_all, hit_all,
                 avoid.emb, n_avoid, avoid_r2, archive._buf_states, archive._buf_costs,
                 archive._n_buf, archive._threshold, hist_eval, hist_best, best,
-                block_proposals, block_offers, *fused,
+                block_proposals, block_offers, *fused, n_threads,
             )  # fmt: skip
             if status == ab.MERGE:  # the step's offer, merging the full buffer first
                 archive.offer(block_proposals[:nb], block_offers[:nb])

@@ -19,12 +19,20 @@ with the compiled backend: `fused_args`, `pair_args` None) or the receiver's
 (`ReceiverCostModel`: eq 3.6's pair terms in `pair_args`, the collision test of
 `pair_kernels`); other cost models take the step-by-step loop. numba compiles one loop
 for each (`_pair_costs`, `_collisions`: chosen by the type of `pair_args`).
+
+The rows of a step are independent: with `n_threads` > 1 a step's contacts, costs,
+acceptance and collision tests are split into `n_threads` slices of rows, one a thread
+(`_split_step`, numba `parallel=True`; one parallel region a step), the same arithmetic
+row by row, so the same run to the bit. `kernel_threads` says how many the process may use.
 """
 
 from __future__ import annotations
 
+import os
+
+import numba
 import numpy as np
-from numba import njit, types
+from numba import njit, prange, types
 from numba.extending import overload
 
 from handoff_core import annealing_kernels as ak
@@ -32,6 +40,24 @@ from handoff_core import kernels, pair_kernels
 
 DUE, HITS, MERGE = 0, 1, 2
 """Why `batch_steps` returned (module docstring)."""
+MIN_SLICE = 4
+"""Rows a thread is given at least (a parallel region costs about 4 us: GNU OpenMP)."""
+_IMPORTED_IN = os.getpid()
+
+
+def kernel_threads() -> int:
+    """Threads `batch_steps` may split a step over: numba's thread count, or 1 in a
+    process forked from the one that imported this module.
+
+    numba's threading layer here is GNU OpenMP (a parallel region costs 4 us against
+    TBB's 10 and the workqueue's 63), which is not fork-safe: numba terminates a forked
+    process that starts a parallel region once its parent has run one. Algorithm 1's
+    receiver workers are forked (`algorithm1.plan_handoff`), so they step serially; a
+    spawned process is fresh and has its threads.
+    """
+    if os.getpid() != _IMPORTED_IN:
+        return 1
+    return int(numba.get_num_threads())
 
 
 def _pair_costs(c_h, p_OC, X_OG, pair_args):
@@ -74,13 +100,53 @@ def _collisions_typed(X, q, collision_args, pair_args):
 
 
 @njit(cache=True)
+def _contacts_costs(proposals, pose_args, cost_args, pair_args):
+    """X_OG, q, p_OC and the cost (C_h, or eq 3.6's C_r) of the proposals' rows."""
+    X_OG, q, p_OC, n_OC = kernels.grasp_contacts(proposals, *pose_args)
+    c_h = kernels.hander_costs(p_OC, n_OC, *cost_args)[0]
+    return X_OG, q, p_OC, _pair_costs(c_h, p_OC, X_OG, pair_args)
+
+
+@njit(cache=True, parallel=True)
+def _split_step(
+    proposals, c_current, T, r, jumped, c_new, moved, ok, pose_args, cost_args,
+    collision_args, pair_args, n_threads,
+):  # fmt: skip
+    """A step's rows in `n_threads` slices, one a thread: each slice's contacts and costs
+    (`_contacts_costs`), eq 3.13's verdicts (`accept_row`: `c_new`, `moved`, out) and
+    the collision test of its rows that move to a finite cost (`ok`, out; True elsewhere).
+    """
+    nb = proposals.shape[0]
+    nt = max(1, min(n_threads, nb // MIN_SLICE))
+    for t in prange(nt):
+        lo, hi = t * nb // nt, (t + 1) * nb // nt
+        X_OG, q, _, c_raw = _contacts_costs(proposals[lo:hi], pose_args, cost_args, pair_args)
+        rows = np.empty(hi - lo, dtype=np.int64)
+        m = 0
+        for b in range(lo, hi):
+            c_new[b], moved[b] = ak.accept_row(c_current[b], c_raw[b - lo], T[b], r[b], jumped[b])
+            ok[b] = True
+            if moved[b] and np.isfinite(c_new[b]):
+                rows[m] = b - lo
+                m += 1
+        X_sub = np.empty((m, 4, 4))
+        q_sub = np.empty((m, q.shape[1]))
+        for i in range(m):
+            X_sub[i] = X_OG[rows[i]]
+            q_sub[i] = q[rows[i]]
+        bad = _collisions(X_sub, q_sub, collision_args, pair_args)
+        for i in range(m):
+            ok[lo + rows[i]] = not bad[i]
+
+
+@njit(cache=True)
 def batch_steps(
     rng, step, n_steps, n_eval, n_iterations, stop_eval, next_tenth,
     states, costs, steps, inv_D, t0_gen, c_gen, t0_acc, c_acc, periodic,
     pending, jump_states, T_acc, jumped_all, moved_all, tested_all, hit_all,
     avoid_emb, n_avoid, avoid_r2, buf_states, buf_costs, n_buf, threshold,
     hist_eval, hist_best, best, proposals_out, c_offer_out,
-    pose_args, cost_args, collision_args, pair_args,
+    pose_args, cost_args, collision_args, pair_args, n_threads,
 ):  # fmt: skip
     """Batch steps `step`, `step` + 1, ... (at most up to `n_steps`) of the hander's
     (`pair_args` None) or the receiver's annealing; returns (status, last step done,
@@ -89,7 +155,8 @@ def batch_steps(
     `stop_eval`: stop once n_eval reaches it (the next IK check; n_iterations without
     one); `next_tenth`: stop once 10 n_eval reaches next_tenth n_iterations (progress).
     The arrays are `anneal`'s, updated in place; `hit_all[:n_hit]` are the chains that
-    moved into the avoid list at the last step.
+    moved into the avoid list at the last step. `n_threads` > 1 splits each step's rows
+    over that many threads (`kernel_threads`).
     """
     B, D = states.shape
     while True:
@@ -101,21 +168,32 @@ def batch_steps(
             states, steps, nb, inv_D, t0_gen, c_gen, t0_acc, c_acc, u, periodic,
             pending, jump_states, proposals, T_acc, jumped,
         )  # fmt: skip
-        X_OG, q, p_OC, n_OC = kernels.grasp_contacts(proposals, *pose_args)
-        c_raw = kernels.hander_costs(p_OC, n_OC, *cost_args)[0]
-        c_raw = _pair_costs(c_raw, p_OC, X_OG, pair_args)
         n_eval += nb
         c_new = np.empty(nb)
-        m = ak.accept_step(
-            costs[:nb], c_raw, T_acc[:nb], rng.random(nb), jumped, c_new, moved, tested
-        )
-        rows = tested[:m]
-        X_sub = np.empty((m, 4, 4))
-        q_sub = np.empty((m, q.shape[1]))
-        for i in range(m):
-            X_sub[i] = X_OG[rows[i]]
-            q_sub[i] = q[rows[i]]
-        ok = ~_collisions(X_sub, q_sub, collision_args, pair_args)
+        r = rng.random(nb)  # eq 3.13's uniforms: nothing draws between these and u
+        if n_threads > 1:
+            ok_all = np.empty(nb, dtype=np.bool_)
+            _split_step(
+                proposals, costs[:nb], T_acc[:nb], r, jumped, c_new, moved, ok_all,
+                pose_args, cost_args, collision_args, pair_args, n_threads,
+            )  # fmt: skip
+            m = 0
+            for b in range(nb):
+                if moved[b] and np.isfinite(c_new[b]):
+                    tested[m] = b
+                    m += 1
+            rows = tested[:m]
+            ok = ok_all[rows]
+        else:
+            X_OG, q, _, c_raw = _contacts_costs(proposals, pose_args, cost_args, pair_args)
+            m = ak.accept_step(costs[:nb], c_raw, T_acc[:nb], r, jumped, c_new, moved, tested)
+            rows = tested[:m]
+            X_sub = np.empty((m, 4, 4))
+            q_sub = np.empty((m, q.shape[1]))
+            for i in range(m):
+                X_sub[i] = X_OG[rows[i]]
+                q_sub[i] = q[rows[i]]
+            ok = ~_collisions(X_sub, q_sub, collision_args, pair_args)
         c_offer = np.empty(nb)
         ak.screen(rows, ok, jumped, c_new, moved, c_offer)
         best = min(best, ak.apply_moves(states[:nb], costs[:nb], proposals, c_new, moved, c_offer))

@@ -143,17 +143,20 @@ def accept_step(c_current, c_raw, T, r, jumped, c_new, moved, tested):
     """
     m = 0
     for b in range(c_raw.shape[0]):
-        cn = c_raw[b]
-        if math.isnan(cn):
-            cn = math.inf
-        c_new[b] = cn
-        cc = c_current[b]
-        delta = math.inf if math.isinf(cc) and math.isinf(cn) else (cc - cn) / T[b]
-        moved[b] = (math.log(1.0 - r[b]) < delta) or jumped[b]
-        if moved[b] and math.isfinite(cn):
+        c_new[b], moved[b] = accept_row(c_current[b], c_raw[b], T[b], r[b], jumped[b])
+        if moved[b] and math.isfinite(c_new[b]):
             tested[m] = b
             m += 1
     return m
+
+
+@njit(cache=True)
+def accept_row(cc, cn, T, r, jumped):
+    """One chain of `accept_step`: (its cost, nan as +inf; whether it moves)."""
+    if math.isnan(cn):
+        cn = math.inf
+    delta = math.inf if math.isinf(cc) and math.isinf(cn) else (cc - cn) / T
+    return cn, (math.log(1.0 - r) < delta) or jumped
 
 
 @njit(cache=True)

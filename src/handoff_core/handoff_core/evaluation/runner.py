@@ -82,6 +82,15 @@ def error_record(spec: TrialSpec, exc: BaseException) -> dict:
     }
 
 
+def one_kernel_thread() -> None:
+    """A local trial worker's annealing steps on one thread (`numba.set_num_threads`, read
+    by `annealing_block.kernel_threads`): the workers already share the cores, and a
+    step split over threads would take a core from the other worker's physics."""
+    import numba
+
+    numba.set_num_threads(1)
+
+
 class _Executors:
     """The executor of a run and how many tasks to keep in flight; closes what it opened."""
 
@@ -91,7 +100,9 @@ class _Executors:
             if workers < 1:
                 raise EvaluationError(f"workers must be >= 1, got {workers}")
             context = multiprocessing.get_context("spawn")
-            self.executor: Executor = ProcessPoolExecutor(workers, mp_context=context)
+            self.executor: Executor = ProcessPoolExecutor(
+                workers, mp_context=context, initializer=one_kernel_thread
+            )
             self.slots = 2 * workers
             return
         try:
