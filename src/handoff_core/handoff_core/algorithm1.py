@@ -99,7 +99,8 @@ def local_evaluator(
     progress: ProgressFn | None = None,
     workers: int = 1,
 ) -> ReceiverEvaluator:
-    """An evaluator running `receiver.evaluate` here, or in `workers` forked processes.
+    """An evaluator running `receiver.evaluate` here, or in `workers` forked processes
+    (whose annealing steps on one thread: `annealing_block.kernel_threads`).
 
     Reports stage "receivers" with the latest Q_r after each evaluation.
     """
