@@ -20,10 +20,11 @@ with the compiled backend: `fused_args`, `pair_args` None) or the receiver's
 `pair_kernels`); other cost models take the step-by-step loop. numba compiles one loop
 for each (`_pair_costs`, `_collisions`: chosen by the type of `pair_args`).
 
-The rows of a step are independent: with `n_threads` > 1 a step's contacts, costs,
-acceptance and collision tests are split into `n_threads` slices of rows, one a thread
-(`_split_step`, numba `parallel=True`; one parallel region a step), the same arithmetic
-row by row, so the same run to the bit. `kernel_threads` says how many the process may use.
+The rows of a step are independent: a step's contacts, costs, acceptance and collision
+tests are `_step_rows` of all its rows, or with `n_threads` > 1 of `n_threads` slices of
+them, one a thread (`_split_step`, numba `parallel=True`; one parallel region a step),
+the same arithmetic row by row, so the same run to the bit. `kernel_threads` says how
+many the process may use.
 """
 
 from __future__ import annotations
@@ -52,7 +53,7 @@ def kernel_threads() -> int:
     numba's threading layer here is GNU OpenMP (a parallel region costs 4 us against
     TBB's 10 and the workqueue's 63), which is not fork-safe: numba terminates a forked
     process that starts a parallel region once its parent has run one. Algorithm 1's
-    receiver workers are forked (`algorithm1.plan_handoff`), so they step serially; a
+    receiver workers are forked (`algorithm1.local_evaluator`), so they step serially; a
     spawned process is fresh and has its threads.
     """
     if os.getpid() != _IMPORTED_IN:
@@ -100,11 +101,31 @@ def _collisions_typed(X, q, collision_args, pair_args):
 
 
 @njit(cache=True)
-def _contacts_costs(proposals, pose_args, cost_args, pair_args):
-    """X_OG, q, p_OC and the cost (C_h, or eq 3.6's C_r) of the proposals' rows."""
-    X_OG, q, p_OC, n_OC = kernels.grasp_contacts(proposals, *pose_args)
-    c_h = kernels.hander_costs(p_OC, n_OC, *cost_args)[0]
-    return X_OG, q, p_OC, _pair_costs(c_h, p_OC, X_OG, pair_args)
+def _step_rows(
+    lo, hi, proposals, c_current, T, r, jumped, c_new, moved, ok, pose_args, cost_args,
+    collision_args, pair_args,
+):  # fmt: skip
+    """Rows lo..hi-1 of a step: their contacts and costs (C_h, or eq 3.6's C_r), eq
+    3.13's verdicts (`accept_row`: `c_new`, `moved`, out) and the collision test of
+    those that move to a finite cost (`ok`, out; True for the others)."""
+    X_OG, q, p_OC, n_OC = kernels.grasp_contacts(proposals[lo:hi], *pose_args)
+    c_raw = _pair_costs(kernels.hander_costs(p_OC, n_OC, *cost_args)[0], p_OC, X_OG, pair_args)
+    rows = np.empty(hi - lo, dtype=np.int64)
+    m = 0
+    for b in range(lo, hi):
+        c_new[b], moved[b] = ak.accept_row(c_current[b], c_raw[b - lo], T[b], r[b], jumped[b])
+        ok[b] = True
+        if moved[b] and np.isfinite(c_new[b]):
+            rows[m] = b - lo
+            m += 1
+    X_sub = np.empty((m, 4, 4))
+    q_sub = np.empty((m, q.shape[1]))
+    for i in range(m):
+        X_sub[i] = X_OG[rows[i]]
+        q_sub[i] = q[rows[i]]
+    bad = _collisions(X_sub, q_sub, collision_args, pair_args)
+    for i in range(m):
+        ok[lo + rows[i]] = not bad[i]
 
 
 @njit(cache=True, parallel=True)
@@ -112,31 +133,14 @@ def _split_step(
     proposals, c_current, T, r, jumped, c_new, moved, ok, pose_args, cost_args,
     collision_args, pair_args, n_threads,
 ):  # fmt: skip
-    """A step's rows in `n_threads` slices, one a thread: each slice's contacts and costs
-    (`_contacts_costs`), eq 3.13's verdicts (`accept_row`: `c_new`, `moved`, out) and
-    the collision test of its rows that move to a finite cost (`ok`, out; True elsewhere).
-    """
+    """`_step_rows` of a whole step in `n_threads` slices of rows, one a thread."""
     nb = proposals.shape[0]
     nt = max(1, min(n_threads, nb // MIN_SLICE))
     for t in prange(nt):
-        lo, hi = t * nb // nt, (t + 1) * nb // nt
-        X_OG, q, _, c_raw = _contacts_costs(proposals[lo:hi], pose_args, cost_args, pair_args)
-        rows = np.empty(hi - lo, dtype=np.int64)
-        m = 0
-        for b in range(lo, hi):
-            c_new[b], moved[b] = ak.accept_row(c_current[b], c_raw[b - lo], T[b], r[b], jumped[b])
-            ok[b] = True
-            if moved[b] and np.isfinite(c_new[b]):
-                rows[m] = b - lo
-                m += 1
-        X_sub = np.empty((m, 4, 4))
-        q_sub = np.empty((m, q.shape[1]))
-        for i in range(m):
-            X_sub[i] = X_OG[rows[i]]
-            q_sub[i] = q[rows[i]]
-        bad = _collisions(X_sub, q_sub, collision_args, pair_args)
-        for i in range(m):
-            ok[lo + rows[i]] = not bad[i]
+        _step_rows(
+            t * nb // nt, (t + 1) * nb // nt, proposals, c_current, T, r, jumped, c_new,
+            moved, ok, pose_args, cost_args, collision_args, pair_args,
+        )  # fmt: skip
 
 
 @njit(cache=True)
@@ -171,29 +175,19 @@ def batch_steps(
         n_eval += nb
         c_new = np.empty(nb)
         r = rng.random(nb)  # eq 3.13's uniforms: nothing draws between these and u
-        if n_threads > 1:
-            ok_all = np.empty(nb, dtype=np.bool_)
-            _split_step(
-                proposals, costs[:nb], T_acc[:nb], r, jumped, c_new, moved, ok_all,
-                pose_args, cost_args, collision_args, pair_args, n_threads,
-            )  # fmt: skip
-            m = 0
-            for b in range(nb):
-                if moved[b] and np.isfinite(c_new[b]):
-                    tested[m] = b
-                    m += 1
-            rows = tested[:m]
-            ok = ok_all[rows]
+        ok_all = np.empty(nb, dtype=np.bool_)
+        row_args = (proposals, costs[:nb], T_acc[:nb], r, jumped, c_new, moved, ok_all)
+        if n_threads > 1:  # a parallel region only here (`kernel_threads`)
+            _split_step(*row_args, pose_args, cost_args, collision_args, pair_args, n_threads)
         else:
-            X_OG, q, _, c_raw = _contacts_costs(proposals, pose_args, cost_args, pair_args)
-            m = ak.accept_step(costs[:nb], c_raw, T_acc[:nb], r, jumped, c_new, moved, tested)
-            rows = tested[:m]
-            X_sub = np.empty((m, 4, 4))
-            q_sub = np.empty((m, q.shape[1]))
-            for i in range(m):
-                X_sub[i] = X_OG[rows[i]]
-                q_sub[i] = q[rows[i]]
-            ok = ~_collisions(X_sub, q_sub, collision_args, pair_args)
+            _step_rows(0, nb, *row_args, pose_args, cost_args, collision_args, pair_args)
+        m = 0
+        for b in range(nb):  # the rows the collision test screened, in order
+            if moved[b] and np.isfinite(c_new[b]):
+                tested[m] = b
+                m += 1
+        rows = tested[:m]
+        ok = ok_all[rows]
         c_offer = np.empty(nb)
         ak.screen(rows, ok, jumped, c_new, moved, c_offer)
         best = min(best, ak.apply_moves(states[:nb], costs[:nb], proposals, c_new, moved, c_offer))
