@@ -22,4 +22,5 @@
     max_tip_fingers: 64        # refuse receivers with more fingers touching by their tips alone (64: off)
     place_clear: true          # refuse receivers whose hand is under the object where it is set down
     hold_weight: true          # refuse receivers the grip force cannot hold the object with
+    physics_trial: false       # try each receiver in PyBullet (hand alone, object unpinned) before accepting it
     object_density: 500.0      # kg/m^3, for the object's weight

@@ -88,9 +88,17 @@ PARAMETERS = [
         "(CANNOT_HOLD_WEIGHT; handoff_core.weight_load).",
     ),
     ParameterSpec(
+        "physics_trial",
+        ReceiverParams().physics_trial,
+        "Try each receiving grasp that passes the other checks in PyBullet before accepting "
+        "it: the hand alone closes on the object pinned at the scene's handoff orientation, "
+        "the pin is removed, and the grasps that let the object fall or slide out are "
+        "refused (DROPS_IN_SIMULATION; handoff_core.sim.grasp_trial).",
+    ),
+    ParameterSpec(
         "object_density",
         ReceiverParams().object_density,
-        "Density of the object [kg/m^3] for its weight (hold_weight).",
+        "Density of the object [kg/m^3] for its weight (hold_weight, physics_trial).",
         1.0,
         30_000.0,
     ),
@@ -175,6 +183,7 @@ class ReceiverGraspPlannerNode(Node):
             target_angle=angle,
             place_clear=p["place_clear"],
             hold_weight=p["hold_weight"],
+            physics_trial=p["physics_trial"],
             object_density=p["object_density"],
         )
         try:

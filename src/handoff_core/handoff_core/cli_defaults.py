@@ -37,6 +37,7 @@ METHOD_NAMES = (
     "no-weight-hold",
     "tip-grip",
     "physics-trial",
+    "receiver-trial",
 )
 """The keys of `handoff_core.evaluation.methods.METHODS`, in its order."""
 

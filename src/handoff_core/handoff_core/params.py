@@ -278,6 +278,13 @@ class ReceiverParams(SearchParams):
       lets go. False: not checked (the baseline).
     - `max_tip_fingers`: as `HanderParams.max_tip_fingers`, for the receiving grasps
       (TIP_GRIP), the first check of a closed candidate.
+    - `physics_trial`: a receiving grasp that passes every other check is tried in the
+      simulator before it is accepted (`sim.grasp_trial` with the object pinned at the
+      handoff orientation, `ReceiverPlanner.R_WO_handoff`: the receiver's hand alone
+      closes on it, the pin is removed and the object must stay in the hand;
+      DROPS_IN_SIMULATION otherwise), the object filled at `object_density`. Off by
+      default (the evaluation's `receiver-trial` method measures it); without a known
+      handoff orientation there is no trial.
     """
 
     pool: int = 24
@@ -295,11 +302,13 @@ class ReceiverParams(SearchParams):
     hold_weight: bool = True
     object_density: float = OBJECT_DENSITY
     max_tip_fingers: int = TIP_FINGERS_ANY
+    physics_trial: bool = False
 
     def validate(self) -> None:
         """`SearchParams.validate`, and the switches booleans."""
         super().validate()
-        for name in ("hull_penalized", "avoid_hander", "place_clear", "hold_weight"):
+        switches = ("hull_penalized", "avoid_hander", "place_clear", "hold_weight", "physics_trial")
+        for name in switches:
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(
                     name, f"{name} must be True or False, got {getattr(self, name)!r}"

@@ -51,7 +51,7 @@ collision primitive, B the receiver arm's base. Lengths in metres, angles in rad
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -90,7 +90,7 @@ from handoff_core.results import (
 )
 from handoff_core.scene import Scene
 from handoff_core.tip_grip import TipGripCheck
-from handoff_core.transforms import invert_pose, transform_points
+from handoff_core.transforms import invert_pose, make_pose, transform_points
 from handoff_core.weight_load import object_weight, weight_loads
 
 WARM_SCHEDULE = Schedule(t0_generate=0.1)
@@ -422,8 +422,21 @@ class ReceiverPlanner:
         t_close = time.perf_counter()
         rim = RimMarginCheck(obj, self.gripper, params.min_rim_margin)
         tips = TipGripCheck(self.gripper, params.max_tip_fingers)
-        scored = self.close_and_score(obj, hander, space, result, params, ik, rim, tips)
+        tally: dict[str, float] = {}
+        scored = self.close_and_score(
+            obj,
+            hander,
+            space,
+            result,
+            params,
+            ik,
+            rim,
+            tips,
+            trial=self.physics_trial(obj, params, tally),
+        )
         timing["closing_and_gws"] = time.perf_counter() - t_close
+        if "physics_trial" in tally:
+            timing["physics_trial"] = tally["physics_trial"]
 
         t_hull = time.perf_counter()
         pairs = rank_pairs(
@@ -449,6 +462,8 @@ class ReceiverPlanner:
                 "avoid_list": int(result.avoid_list.shape[0]),
                 "rim_margin_rejected": rim.rejected,
                 "tip_grip_rejected": tips.rejected,
+                "physics_trials": int(tally.get("physics_trials", 0)),
+                "physics_dropped": int(tally.get("physics_dropped", 0)),
             },
         )
 
@@ -477,6 +492,7 @@ class ReceiverPlanner:
         ik: ReceiverIK | None = None,
         rim: RimMarginCheck | None = None,
         tips: TipGripCheck | None = None,
+        trial: Callable[[GraspResult], Rejection | None] | None = None,
     ) -> ScoredGrasps:
         """Close, score and check pre-grasps (states of `space`, costs) until K_r are accepted.
 
@@ -488,7 +504,8 @@ class ReceiverPlanner:
         move, memoized); one without any is rejected, NO_IK. `rim`: the rim-margin check,
         last before the GWS (default: from `params.min_rim_margin`; none when it is 0).
         `tips`: the tip-grip check (`tip_grip`), first (default: from
-        `params.max_tip_fingers`; none when it allows every finger).
+        `params.max_tip_fingers`; none when it allows every finger). `trial`: the last
+        check of a candidate that passed all others (`physics_trial`; None: none).
         """
         if rim is None:
             rim = RimMarginCheck(obj, self.gripper, params.min_rim_margin)
@@ -554,6 +571,7 @@ class ReceiverPlanner:
                 params.gws,
                 checks=[*tip_checks, *ik_checks, *place_checks, *rim_checks],
                 held=held,
+                trial=trial,
                 **reach,
             )
         sweep_checks = [self._sweep_check(hander, params)] if params.sweep_clearance > 0 else []
@@ -574,8 +592,27 @@ class ReceiverPlanner:
                 *rim_checks,
             ],
             held=held,
+            trial=trial,
             **reach,
         )
+
+    def physics_trial(
+        self, obj: GraspObject, params: ReceiverParams, tally: dict[str, float]
+    ) -> Callable[[GraspResult], Rejection | None] | None:
+        """The `close_and_score` trial of `params.physics_trial` (None when off or when the
+        handoff orientation is not known): the receiver's hand alone closes on the object
+        pinned at `R_WO_handoff`, then the pin is removed (`sim.grasp_trial`, support
+        "pinned"; each trial builds and frees its own simulator). `tally` counts them."""
+        if not params.physics_trial or self.R_WO_handoff is None:
+            return None
+        from handoff_core.sim.grasp_trial import GraspTrial, GraspTrialParams, trial_check
+        from handoff_core.sim.world import SimParams
+
+        sim = GraspTrial(
+            self.gripper, obj, GraspTrialParams(sim=SimParams(density=params.object_density))
+        )
+        X_WO = make_pose(self.R_WO_handoff, np.zeros(3))  # only gravity's direction in O counts
+        return trial_check(sim, X_WO, "pinned", tally)
 
     def _sweep_check(self, hander: HanderObstacle, params: ReceiverParams):
         """A `grasp_search.Check`: COLLISION_WITH_HANDER when the receiver's fingers closing

@@ -109,6 +109,13 @@ METHODS: dict[str, Method] = {
             "accepted (HanderParams.physics_trial True)",
             hander={"physics_trial": True},
         ),
+        Method(
+            "receiver-trial",
+            "Algorithm 1 with the receiving grasps tried in the simulator before they are "
+            "accepted (ReceiverParams.physics_trial True: the hand alone closes on the "
+            "object pinned at the handoff orientation, then the pin is removed)",
+            receiver={"physics_trial": True},
+        ),
     )
 }
 """Every method by name, the thesis first."""
