@@ -23,6 +23,7 @@ SECTIONS = (
     "replan",
     "mesh",
     "scenes",
+    "threads",
 )
 
 

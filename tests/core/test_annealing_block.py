@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from handoff_core import annealing
+from handoff_core import annealing, step_threads
 from handoff_core import annealing_block as ab
 from handoff_core.annealing import anneal
 from handoff_core.cost_models import HanderCostModel, ReceiverCostModel
@@ -19,6 +19,7 @@ from handoff_core.objects import load_object
 from handoff_core.obstacles import HanderObstacle
 from handoff_core.paths import config_path
 from handoff_core.place_clearance import place_planes
+from handoff_core.step_threads import ThreadChoice
 from handoff_core.transforms import make_pose
 
 
@@ -134,9 +135,31 @@ def test_other_cost_models_take_the_step_by_step_loop(cost, costs):
     assert numpy.fused_args() is None
 
 
-def anneal_with_threads(cost: HanderCostModel, n_threads: int, monkeypatch) -> tuple:
-    """A checked run (`run`, seed 5) with `batch_steps` given `n_threads`; returns the
-    result and the thread counts the calls were given."""
+class FixedThreads(ThreadChoice):
+    """Every call given the most threads allowed, or with `alternate` 1 and the most in
+    turn (the timed choice of `step_threads` left out)."""
+
+    alternate = False
+
+    def threads(self) -> int:
+        self.calls += 1
+        if self.alternate and self.calls % 2:
+            return 1
+        return self.n_threads
+
+    def record(self, used: int, steps: int, seconds: float) -> None:
+        pass
+
+
+class AlternatingThreads(FixedThreads):
+    alternate = True
+
+
+def anneal_with_threads(
+    cost: HanderCostModel, n_threads: int, monkeypatch, choice: type = FixedThreads
+) -> tuple:
+    """A checked run (`run`, seed 5) whose `batch_steps` calls may use `n_threads`, given
+    them as `choice` says; returns the result and the thread counts the calls were given."""
     given: list[int] = []
     steps = ab.batch_steps
 
@@ -147,6 +170,7 @@ def anneal_with_threads(cost: HanderCostModel, n_threads: int, monkeypatch) -> t
     with monkeypatch.context() as patch:
         patch.setattr(ab, "batch_steps", recorded)
         patch.setattr(ab, "kernel_threads", lambda: n_threads)
+        patch.setattr(annealing, "process_choice", choice)
         return run(cost, True, 5, [], 32, True), given
 
 
@@ -160,6 +184,30 @@ def test_a_step_split_over_threads_is_the_serial_step(costs, model, monkeypatch)
     np.testing.assert_array_equal(split.history_best, serial.history_best)
     np.testing.assert_array_equal(split.avoid_list, serial.avoid_list)
     assert (split.n_checks, split.n_jumps) == (serial.n_checks, serial.n_jumps)
+
+
+@pytest.mark.parametrize("model", ["hander", "receiver"])
+def test_a_run_switching_between_split_and_serial_calls_is_the_serial_run(
+    costs, model, monkeypatch
+):
+    """`step_threads.ThreadChoice` may change a run's thread count from call to call."""
+    serial, _ = anneal_with_threads(costs[model], 1, monkeypatch)
+    mixed, given = anneal_with_threads(costs[model], 2, monkeypatch, AlternatingThreads)
+    assert given.count(1) > 1 and given.count(2) > 1
+    np.testing.assert_array_equal(mixed.states, serial.states)
+    np.testing.assert_array_equal(mixed.costs, serial.costs)
+    np.testing.assert_array_equal(mixed.history_best, serial.history_best)
+    np.testing.assert_array_equal(mixed.avoid_list, serial.avoid_list)
+
+
+def test_a_run_of_the_compiled_loop_times_its_calls_in_both_modes(costs, monkeypatch):
+    """Unpatched, a run's calls are given what the process's `ThreadChoice` says: the
+    split first, one thread on the second call, each call recorded with its steps."""
+    monkeypatch.setattr(step_threads, "_CHOICES", {})
+    _, given = anneal_with_threads(costs["hander"], 2, monkeypatch, step_threads.process_choice)
+    choice = step_threads.process_choice(2)
+    assert given[:2] == [2, 1] and choice.calls == len(given)
+    assert set(choice.per_step) == {True, False} and min(choice.per_step.values()) > 0
 
 
 def _forked_run(model: str) -> tuple:

@@ -37,6 +37,7 @@ from handoff_core import annealing_block as ab
 from handoff_core import annealing_kernels as ak
 from handoff_core.errors import PlanningError
 from handoff_core.progress import ProgressFn
+from handoff_core.step_threads import process_choice
 
 PROGRESS_PERIOD = 0.2
 """Longest wall time [s] between two progress calls of `anneal` (a deadline's granularity)."""
@@ -500,13 +501,14 @@ def anneal(
     tested_all = np.zeros(B, dtype=np.int64)
     hit_all = np.zeros(B, dtype=np.int64)
     fused = _fused_args(cost_fn, feasible_fn)
-    n_threads = ab.kernel_threads() if fused is not None else 1
+    threads = process_choice(ab.kernel_threads() if fused is not None else 1)
     block_proposals, block_offers = np.empty((B, D)), np.empty(B)
     step = 1
     while step <= n_steps:
         n_avoid = avoid.n
         n_hit = 0
         if fused is not None:  # the steps up to the next one Python has work at
+            first, n_threads, t_call = step, threads.threads(), time.perf_counter()
             status, step, n_eval, best, archive._n_buf, n_hit, nb = ab.batch_steps(
                 rng, step, n_steps, n_eval, n_iterations,
                 next_check if check_fn is not None else n_iterations,
@@ -517,6 +519,7 @@ def anneal(
                 archive._n_buf, archive._threshold, hist_eval, hist_best, best,
                 block_proposals, block_offers, *fused, n_threads,
             )  # fmt: skip
+            threads.record(n_threads, step - first, time.perf_counter() - t_call)
             if status == ab.MERGE:  # the step's offer, merging the full buffer first
                 archive.offer(block_proposals[:nb], block_offers[:nb])
                 hist_eval[step], hist_best[step] = n_eval, best
