@@ -61,7 +61,12 @@ class ExecutionParams:
     default; 5 mm, the depth the approach check lets a finger sink into the object
     (`MotionParams.finger_tolerance`), is the creep that leaves the checked approach
     behind. In process only: a trajectory from the graph's motion planner carries no
-    segments, so it runs whole),
+    segments, so it runs whole), receiver_standoff [m] (the receiver's palm stops this
+    far short of its planned grasp along its approach axis before it closes, so pads
+    planned to rest on the surface do not push the object held in the hander's
+    compliant fingers on arrival; 0, the default: at the planned grasp; measured at 5 mm
+    on the 108 thesis trials of the evaluation: 38 handoffs against 45,
+    HANDER_RETREAT_COLLISION 13 against 7),
     motion (every other motion setting).
 
     Checks: min_lift_fraction (of lift_height the object must rise), position_tolerance /
@@ -109,6 +114,7 @@ class ExecutionParams:
     sweep_padding: float = SWEEP_CLEARANCE
     release_curl: float = 0.5
     reaim_tolerance: float = math.inf
+    receiver_standoff: float = 0.0
     min_lift_fraction: float = 0.5
     position_tolerance: float = 0.02
     rotation_tolerance: float = math.radians(15.0)
@@ -140,6 +146,7 @@ class ExecutionParams:
             "sweep_padding",
             "release_curl",
             "reaim_tolerance",
+            "receiver_standoff",
             "settle_time",
             "free_time",
             "hold_time",

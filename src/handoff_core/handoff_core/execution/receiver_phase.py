@@ -94,7 +94,7 @@ class ReceiverPhase:
         r.numbers["receiver_rim_margin"] = self._rim_margin(pair)
         self.pre_shape[RECEIVER] = q_pre
         self._gripper(RECEIVER, q_pre)
-        self._approach_receiver(pair.receiver.X_OG, q_pre, res.trajectory, X_BO)
+        self._approach_receiver(self._palm_target(pair), q_pre, res.trajectory, X_BO)
         self._check_robots(HandoffFailure.RECEIVER_APPROACH_COLLISION, "receiver's approach")
         self._gripper(RECEIVER)
         self._wait(p.hold_time)
@@ -180,7 +180,7 @@ class ReceiverPhase:
             if gripper.approach_open
             else gripper.joint_positions(g.amplitudes)
         )
-        X_BG = X_BO @ g.X_OG
+        X_BG = X_BO @ self._palm_target(pair)
         if p.receiver_avoids_hander:
             hands, blind = {RECEIVER: HandState(q_pre), HANDER: hander}, ()
         else:  # blind: the hander arm is no obstacle, the physics judges the approach
@@ -243,6 +243,13 @@ class ReceiverPhase:
                 code = HandoffFailure.RECEIVER_APPROACH_COLLISION
         attempts.append((label, code, res))
         return (pair, q_pre, res) if res.success else None
+
+    def _palm_target(self, pair: ReceiverPair) -> np.ndarray:
+        """Where the receiver's palm goes to close (X_OG, in O): its planned grasp, moved
+        back `receiver_standoff` [m] along the palm's approach axis z_G."""
+        X_OG = np.array(pair.receiver.X_OG, dtype=float)
+        X_OG[:3, 3] -= self.params.receiver_standoff * X_OG[:3, 2]
+        return X_OG
 
     def _rim_margin(self, pair: ReceiverPair) -> float:
         """How far the receiver grasp's touching pad contacts are from an edge of the
