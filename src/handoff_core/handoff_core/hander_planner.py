@@ -345,13 +345,10 @@ class HanderPlanner:
         (`sim.grasp_trial`; each trial builds and frees its own simulator)."""
         if not params.physics_trial:
             return None
-        from handoff_core.sim.grasp_trial import GraspTrial, GraspTrialParams, trial_check
-        from handoff_core.sim.world import SimParams
+        from handoff_core.sim.grasp_trial import trial_check
 
-        sim = GraspTrial(
-            self.gripper, obj, GraspTrialParams(sim=SimParams(density=params.object_density))
-        )
-        return trial_check(sim, self.X_WB @ X_BO, "table", tally)
+        X_WO = self.X_WB @ X_BO
+        return trial_check(self.gripper, obj, params.object_density, X_WO, "table", tally)
 
     def _penetration_check(self, _i: int, _grasp: GraspResult, depth: float) -> Rejection | None:
         """PENETRATES_OBJECT when the closed gripper is deeper in the object than tolerated."""

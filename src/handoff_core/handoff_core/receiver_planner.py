@@ -605,14 +605,10 @@ class ReceiverPlanner:
         "pinned"; each trial builds and frees its own simulator). `tally` counts them."""
         if not params.physics_trial or self.R_WO_handoff is None:
             return None
-        from handoff_core.sim.grasp_trial import GraspTrial, GraspTrialParams, trial_check
-        from handoff_core.sim.world import SimParams
+        from handoff_core.sim.grasp_trial import trial_check
 
-        sim = GraspTrial(
-            self.gripper, obj, GraspTrialParams(sim=SimParams(density=params.object_density))
-        )
         X_WO = make_pose(self.R_WO_handoff, np.zeros(3))  # only gravity's direction in O counts
-        return trial_check(sim, X_WO, "pinned", tally)
+        return trial_check(self.gripper, obj, params.object_density, X_WO, "pinned", tally)
 
     def _sweep_check(self, hander: HanderObstacle, params: ReceiverParams):
         """A `grasp_search.Check`: COLLISION_WITH_HANDER when the receiver's fingers closing

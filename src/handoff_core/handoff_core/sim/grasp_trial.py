@@ -304,11 +304,18 @@ class GraspTrial:
 
 
 def trial_check(
-    trial: GraspTrial, X_WO: np.ndarray, support: str, tally: dict[str, float]
+    gripper: GripperModel,
+    obj: GraspObject,
+    density: float,
+    X_WO: np.ndarray,
+    support: str,
+    tally: dict[str, float],
 ) -> Callable[[GraspResult], Rejection | None]:
-    """A `close_and_score` trial: DROPS_IN_SIMULATION when `trial.run` at X_WO with
-    `support` lets the object go. `tally` counts the trials ("physics_trials",
+    """A `close_and_score` trial (the planners' `physics_trial`): DROPS_IN_SIMULATION when
+    a `GraspTrial` of `gripper` on `obj`, filled at `density` [kg/m^3], run at X_WO with
+    `support`, lets the object go. `tally` counts the trials ("physics_trials",
     "physics_dropped") and their wall time ("physics_trial" [s])."""
+    trial = GraspTrial(gripper, obj, GraspTrialParams(sim=SimParams(density=density)))
 
     def check(grasp: GraspResult) -> Rejection | None:
         t = time.perf_counter()
