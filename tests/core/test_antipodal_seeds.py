@@ -81,3 +81,28 @@ def test_the_panda_plans_force_closure_grasps_on_the_small_box(panda_hander):
     plan = planner.plan(box, on_table(scene, box), HanderParams(n_iterations=2000, k=3, seed=3))
     assert len(plan.grasps) == 3
     assert all(g.hander.epsilon > 0.0 for g in plan.grasps)
+
+
+def test_the_kg3_seeds_oppose_the_thumb_to_a_finger_across_the_large_box():
+    """The KG-3's opposition pairs (thumb against index or pinkie, eq 3.5) across the
+    large box (22.5 x 9.7 x 5.0 cm): the opposed pads on two parallel faces."""
+    scene = load_scene()
+    planner = HanderPlanner.from_scene(scene, "hander")
+    box = load_object("large_box")
+    cost = cost_model(scene, planner, box)
+    states = antipodal_states(cost, 8, np.random.default_rng(2))
+    assert states.shape == (8, cost.space.dimension)
+    assert np.all(cost.feasible(states))
+    X_OG, _a, q = cost.grasps(states)
+    p_OC, _n = cost.contacts_in_object(X_OG, q)
+    names = planner.gripper.contact_names
+    for pads in p_OC:
+        closest = box.closest_points(pads)
+        opposed = [
+            (a, b)
+            for a, b in planner.gripper.opposition_pairs
+            if abs(closest.distances[a]) < 0.01
+            and abs(closest.distances[b]) < 0.01
+            and closest.normals[a] @ closest.normals[b] < -0.99
+        ]
+        assert opposed, [names[c] for c in np.flatnonzero(np.abs(closest.distances) < 0.01)]

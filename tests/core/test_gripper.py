@@ -340,3 +340,14 @@ def test_more_open_follows_each_grippers_opening_sense(g):
     closed, half = np.array([0.0, 0.01]), np.array([0.02, 0.005])
     np.testing.assert_array_equal(hand.more_open(closed, half), [0.02, 0.01])
     np.testing.assert_array_equal(hand.more_open(closed, hand.q_open), hand.q_open)
+
+
+def test_antipodal_seeds_is_an_optional_flag_of_the_description(tmp_path, doc):
+    plain = yaml.safe_load(yaml.safe_dump(doc))
+    plain.pop("antipodal_seeds", None)
+    assert not load_gripper(_write(tmp_path, plain)).antipodal_seeds
+    plain["antipodal_seeds"] = True
+    assert load_gripper(_write(tmp_path, plain)).antipodal_seeds
+    plain["antipodal_seeds"] = "yes"
+    with pytest.raises(GripperError, match=r"'antipodal_seeds' must be true or false, got 'yes'"):
+        load_gripper(_write(tmp_path, plain))

@@ -75,30 +75,32 @@ def antipodal_states(cost: HanderCostModel, n: int, rng: np.random.Generator) ->
     amplitudes = np.linspace(0.0, 1.0, 41)
     a_grid = np.repeat(amplitudes[:, None], space.n_eigengrasps, axis=1)
     p_GC, _ = gripper.virtual_contacts(gripper.joint_positions(a_grid))  # (41, nc, 3)
+    width_O = np.linalg.norm(p2 - p1, axis=1)
+    u_O = (p2 - p1) / width_O[:, None]
+    m_O = 0.5 * (p1 + p2)
     poses, amps = [], []
     for i, j in gripper.opposition_pairs:
         seg = p_GC[:, j] - p_GC[:, i]
         width_G = np.linalg.norm(seg, axis=1)
-        for k in range(p1.shape[0]):
-            w = float(np.linalg.norm(p2[k] - p1[k])) + CLEARANCE
-            fits = np.flatnonzero(width_G >= w)
-            if fits.size == 0:
-                continue
-            g = fits[np.argmin(width_G[fits])]  # the most closed amplitude that spans it
-            u_G = seg[g] / width_G[g]
-            m_G = 0.5 * (p_GC[g, i] + p_GC[g, j])
-            u_O = (p2[k] - p1[k]) / np.linalg.norm(p2[k] - p1[k])
-            m_O = 0.5 * (p1[k] + p2[k])
-            R_align = _rotation_between(u_G, u_O)
-            for roll in rng.uniform(-np.pi, np.pi, ROLLS):
-                X = np.eye(4)
-                X[:3, :3] = rotvec_to_matrix(roll * u_O) @ R_align
-                X[:3, 3] = m_O - X[:3, :3] @ m_G
-                poses.append(X)
-                amps.append(a_grid[g])
+        # per surface pair k, the most closed amplitude g whose contacts span it
+        spans = width_G[None, :] >= (width_O + CLEARANCE)[:, None]  # (m, 41)
+        k = np.flatnonzero(spans.any(axis=1))
+        if k.size == 0:
+            continue
+        g = np.argmin(np.where(spans[k], width_G[None, :], np.inf), axis=1)
+        u_G = seg[g] / width_G[g][:, None]
+        m_G = 0.5 * (p_GC[g, i] + p_GC[g, j])
+        R_align = _rotations_between(u_G, u_O[k])  # (f, 3, 3)
+        rolls = rng.uniform(-np.pi, np.pi, (k.size, ROLLS))  # the loop's draws, in order
+        R = rotvec_to_matrix(rolls[..., None] * u_O[k][:, None, :]) @ R_align[:, None]
+        X = np.broadcast_to(np.eye(4), (k.size, ROLLS, 4, 4)).copy()
+        X[..., :3, :3] = R
+        X[..., :3, 3] = m_O[k][:, None, :] - np.einsum("frij,fj->fri", R, m_G)
+        poses.append(X.reshape(-1, 4, 4))
+        amps.append(np.repeat(a_grid[g], ROLLS, axis=0))
     if not poses:
         return np.empty((0, space.dimension))
-    states = space.from_grasps(np.array(poses), np.array(amps))
+    states = space.from_grasps(np.concatenate(poses), np.concatenate(amps))
     costs = np.where(cost.feasible(states), cost(states), np.inf)
     chosen: list[int] = []  # best first, pairwise farther apart than DISTINCT_RADIUS
     # Costs equal to 1e-9 (a symmetric object's many equal straddles) keep the order they
@@ -142,16 +144,18 @@ def _antipodal_surface_pairs(
     return p1[ok], exit_point[ok]
 
 
-def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The smallest rotation (3, 3) taking unit vector a onto unit vector b."""
+def _rotations_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotations `(n, 3, 3)` taking unit vectors a `(n, 3)` onto b `(n, 3)`
+    (opposite vectors: a half turn about an axis normal to a)."""
     v = np.cross(a, b)
-    c = float(np.dot(a, b))
-    s = float(np.linalg.norm(v))
-    if s < 1e-12:
-        if c > 0:
-            return np.eye(3)
-        axis = np.cross(a, [1.0, 0.0, 0.0])
+    c = np.einsum("ij,ij->i", a, b)
+    s = np.linalg.norm(v, axis=1)
+    turned = s >= 1e-12
+    rotvec = np.zeros_like(a)
+    rotvec[turned] = (np.arctan2(s, c)[turned] / s[turned])[:, None] * v[turned]
+    for n in np.flatnonzero(~turned & (c < 0)):
+        axis = np.cross(a[n], [1.0, 0.0, 0.0])
         if np.linalg.norm(axis) < 1e-6:
-            axis = np.cross(a, [0.0, 1.0, 0.0])
-        return rotvec_to_matrix(np.pi * axis / np.linalg.norm(axis))
-    return rotvec_to_matrix(np.arctan2(s, c) * v / s)
+            axis = np.cross(a[n], [0.0, 1.0, 0.0])
+        rotvec[n] = np.pi * axis / np.linalg.norm(axis)
+    return rotvec_to_matrix(rotvec)

@@ -57,6 +57,11 @@ class FieldReader:
             raise self.fail(where, f"must be > 0, got {v!r}")
         return float(v)
 
+    def flag(self, v: Any, where: str) -> bool:
+        if not isinstance(v, bool):
+            raise self.fail(where, f"must be true or false, got {v!r}")
+        return v
+
     def vector(self, v: Any, n: int, where: str, positive: bool = False) -> np.ndarray:
         if not isinstance(v, list | tuple) or len(v) != n:
             raise self.fail(where, f"must be a list of {n} numbers, got {v!r}")

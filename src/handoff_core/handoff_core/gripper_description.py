@@ -137,7 +137,9 @@ class GripperDescription:
       which the object's sway in the hander's fingers takes up);
     - `antipodal_seeds`: a quarter of the annealing chains start from the opposition
       pairs placed across the object (`antipodal_seeds`), not at random (a parallel jaw:
-      its straddling grasps fill too thin a basin for the annealer to find).
+      its straddling grasps fill too thin a basin for the annealer to find). The
+      description's top-level `antipodal_seeds: true|false` (default false; in the URDF
+      form `closing.antipodal_seeds`, default true for a parallel jaw).
     """
 
     name: str
@@ -204,6 +206,9 @@ class _Parser(FieldReader):
             opposition_pairs=pairs,
             underactuation=self.underactuation(doc, joint_names),
             **self.physical(doc),
+            antipodal_seeds=self.flag(
+                self.get(doc, "antipodal_seeds", "", False), "antipodal_seeds"
+            ),
         )
 
     def shapes(self, d: Any, link: str, where: str, default_spacing: float):

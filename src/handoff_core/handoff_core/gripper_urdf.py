@@ -336,9 +336,7 @@ class _UrdfParser(_Parser):
         """`closing.<key>`, true or false (default: true for a parallel jaw)."""
         c = self.get(doc, "closing", "")
         value = self.get(c, key, "closing", self.get(c, "kind", "closing") == "parallel_jaw")
-        if not isinstance(value, bool):
-            raise self.fail(f"closing.{key}", f"must be true or false, got {value!r}")
-        return value
+        return self.flag(value, f"closing.{key}")
 
     # ------------------------------------------------------------------ the tree
     def tree_from_urdf(self, doc, urdf, links, joints, palm_link, X_GL, spacing):
