@@ -9,8 +9,7 @@ ranks far worse (on the small box: 6.1-6.9 against 2.5 for the straddle). So som
 start from straddles instead of random states:
 
 1. surface points p1 with outward normals n1 are sampled; a ray from p1 into the object
-   along -n1 leaves it at p2 (the object's mesh, a copy per process: trimesh's ray index
-   built before a fork finds nothing in the forked receiver workers); a pair whose exit
+   along -n1 leaves it at p2 (the object's mesh, `ray_kernels.first_hits`); a pair whose exit
    normal n2 opposes n1 within `MAX_OPPOSITION_ANGLE`, and whose width |p2 - p1| some
    opening of the gripper spans, is antipodal;
 2. for opposition pair (i, j) of the gripper's virtual contacts (eq 3.5) the eigengrasp
@@ -32,9 +31,9 @@ import numpy as np
 import trimesh
 
 from handoff_core.annealing import near_states
-from handoff_core.contact_margin import process_copy
 from handoff_core.cost_models import HanderCostModel
 from handoff_core.grasp_search import DISTINCT_RADIUS
+from handoff_core.ray_kernels import first_hits, triangle_arrays
 from handoff_core.transforms import rotvec_to_matrix
 
 MAX_OPPOSITION_ANGLE = np.radians(20.0)
@@ -69,7 +68,7 @@ def antipodal_states(cost: HanderCostModel, n: int, rng: np.random.Generator) ->
     gripper, space, obj = cost.gripper, cost.space, cost.obj
     if n < 1 or gripper.opposition_pairs.size == 0 or space.n_eigengrasps < 1:
         return np.empty((0, space.dimension))
-    p1, p2 = _antipodal_surface_pairs(process_copy(obj.mesh), rng)
+    p1, p2 = _antipodal_surface_pairs(obj.mesh, rng)
     if p1.shape[0] == 0:
         return np.empty((0, space.dimension))
     amplitudes = np.linspace(0.0, 1.0, 41)
@@ -130,17 +129,11 @@ def _antipodal_surface_pairs(
     p1 = tri[:, 0] + r[:, :1] * (tri[:, 1] - tri[:, 0]) + r[:, 1:] * (tri[:, 2] - tri[:, 0])
     n1 = mesh.face_normals[faces]
     origins = p1 - 1e-6 * n1
-    locations, index_ray, index_tri = mesh.ray.intersects_location(origins, -n1, multiple_hits=True)
-    exit_point = np.full((CANDIDATES, 3), np.nan)
-    exit_normal = np.zeros((CANDIDATES, 3))
-    best = np.full(CANDIDATES, np.inf)
-    for loc, ray, face in zip(locations, index_ray, index_tri, strict=True):
-        d = float(np.dot(loc - origins[ray], -n1[ray]))
-        if 1e-5 < d < best[ray]:  # the first surface the ray leaves through
-            best[ray], exit_point[ray], exit_normal[ray] = d, loc, mesh.face_normals[face]
-    ok = np.isfinite(best) & (
-        np.einsum("ij,ij->i", n1, -exit_normal) >= np.cos(MAX_OPPOSITION_ANGLE)
-    )
+    best, face = first_hits(origins, -n1, *triangle_arrays(mesh.triangles), 1e-5)
+    hit = np.isfinite(best)  # the first surface the ray leaves through
+    exit_point = np.where(hit[:, None], origins - best[:, None] * n1, np.nan)
+    exit_normal = np.where(hit[:, None], mesh.face_normals[np.maximum(face, 0)], 0.0)
+    ok = hit & (np.einsum("ij,ij->i", n1, -exit_normal) >= np.cos(MAX_OPPOSITION_ANGLE))
     return p1[ok], exit_point[ok]
 
 

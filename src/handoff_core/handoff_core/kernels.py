@@ -834,6 +834,9 @@ def _compile_all() -> None:
     from handoff_core import closing_kernels  # the closing's contact test
 
     closing_kernels.warm()
+    from handoff_core import ray_kernels  # the antipodal seeds' rays
+
+    ray_kernels.warm()
 
 
 def main(argv: list[str] | None = None) -> int:
