@@ -29,6 +29,13 @@
 # palm length, free-closing distal coupling, friction, grip force and payload.
 name: kg3
 
+# The restarts after a first annealing run short of K_h start a quarter of their chains from
+# the thumb opposed to the index or the pinkie across the object (antipodal_seeds.py): the
+# annealer alone found no force-closure grasp across the large box's 5 or 9.7 cm on seeds
+# 2 and 3 at n_h = 70,000 (three runs each). The first run anneals from random states, as
+# the thesis did: seeding it too lowered the seed-1 handoffs from 14 to 9 of 36 (stop 37).
+antipodal_seeds: restarts
+
 # Grid spacing [m] of the surface collision samples (per-shape override: sample_spacing).
 surface_sample_spacing: 0.02
 

@@ -65,6 +65,7 @@ eigengrasps:
 
 closing:
   kind: underactuated
+  antipodal_seeds: restarts   # as config/grippers/kg3.yaml
   step: 0.01
   fingers:
     - {proximal: kg3_thumb_proximal_joint,  distal: kg3_thumb_distal_joint,  free_coupling: 0.5}

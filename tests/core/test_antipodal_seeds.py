@@ -68,9 +68,15 @@ def test_only_a_description_that_asks_for_them_gets_them(panda_hander):
     assert planner.gripper.antipodal_seeds  # a parallel jaw's default
     seeds = initial_states(cost_model(scene, planner, cube), 32, 1)
     assert seeds is not None and 1 <= seeds.shape[0] <= 32 // 4
+    assert initial_states(cost_model(scene, planner, cube), 32, 1, restart=True) is not None
     kg3 = HanderPlanner.from_scene(load_scene(), "hander")
-    assert not kg3.gripper.antipodal_seeds  # the under-actuated KG-3 anneals as before
-    assert initial_states(cost_model(load_scene(), kg3, cube), 32, 1) is None
+    # the under-actuated KG-3's first run anneals from random states as the thesis did;
+    # only its restarts (a first run short of K) start some chains across the object
+    assert not kg3.gripper.antipodal_seeds and kg3.gripper.antipodal_restarts
+    kg3_cost = cost_model(load_scene(), kg3, cube)
+    assert initial_states(kg3_cost, 32, 1) is None
+    seeds = initial_states(kg3_cost, 32, 1, restart=True)
+    assert seeds is not None and 1 <= seeds.shape[0] <= 32 // 4
 
 
 def test_the_panda_plans_force_closure_grasps_on_the_small_box(panda_hander):
@@ -106,3 +112,21 @@ def test_the_kg3_seeds_oppose_the_thumb_to_a_finger_across_the_large_box():
             and closest.normals[a] @ closest.normals[b] < -0.99
         ]
         assert opposed, [names[c] for c in np.flatnonzero(np.abs(closest.distances) < 0.01)]
+
+
+def test_the_kg3_restarts_find_force_closure_grasps_of_the_large_box(monkeypatch):
+    """Seed 2 at n_h = 70,000: the first run's 120 candidates all fail (NO_FORCE_CLOSURE
+    but for a few) and so do the restarts' from random states; restarted across the box,
+    the plan has grasps in force closure."""
+    from handoff_core import hander_planner
+
+    scene = load_scene()
+    planner = HanderPlanner.from_scene(scene, "hander")
+    box = load_object("large_box")
+    params = HanderParams(n_iterations=70_000, k=6, seed=2)
+    plan = planner.plan(box, on_table(scene, box), params)
+    assert len(plan.grasps) >= 2
+    assert all(g.hander.epsilon > 0.0 for g in plan.grasps)
+    never = HanderPlanner.from_scene(scene, "hander")
+    monkeypatch.setattr(hander_planner, "initial_states", lambda *a, **k: None)
+    assert len(never.plan(box, on_table(scene, box), params).grasps) < len(plan.grasps)

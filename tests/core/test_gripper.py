@@ -345,9 +345,13 @@ def test_more_open_follows_each_grippers_opening_sense(g):
 def test_antipodal_seeds_is_an_optional_flag_of_the_description(tmp_path, doc):
     plain = yaml.safe_load(yaml.safe_dump(doc))
     plain.pop("antipodal_seeds", None)
-    assert not load_gripper(_write(tmp_path, plain)).antipodal_seeds
-    plain["antipodal_seeds"] = True
-    assert load_gripper(_write(tmp_path, plain)).antipodal_seeds
+    g = load_gripper(_write(tmp_path, plain))
+    assert not g.antipodal_seeds and not g.antipodal_restarts
+    for value, every_run, restarts in [(False, False, False), (True, True, True),
+                                       ("restarts", False, True)]:  # fmt: skip
+        plain["antipodal_seeds"] = value
+        g = load_gripper(_write(tmp_path, plain))
+        assert (g.antipodal_seeds, g.antipodal_restarts) == (every_run, restarts)
     plain["antipodal_seeds"] = "yes"
-    with pytest.raises(GripperError, match=r"'antipodal_seeds' must be true or false, got 'yes'"):
+    with pytest.raises(GripperError, match=r"'antipodal_seeds' must be true, false or 'restarts'"):
         load_gripper(_write(tmp_path, plain))

@@ -51,11 +51,15 @@ SHARE = 4
 """One chain in SHARE starts from an antipodal state."""
 
 
-def initial_states(cost: HanderCostModel, n_chains: int, seed: int) -> np.ndarray | None:
-    """The annealer's `initial` states of a run with `n_chains` chains and `seed`: up to
-    n_chains / SHARE antipodal states when the gripper's description asks for them
-    (`antipodal_seeds`), else (or when none is found) None."""
-    if not cost.gripper.antipodal_seeds:
+def initial_states(
+    cost: HanderCostModel, n_chains: int, seed: int, restart: bool = False
+) -> np.ndarray | None:
+    """The annealer's `initial` states of a run with `n_chains` chains and `seed` (a
+    `restart` of `grasp_search.search_until_k`, or a first run): up to n_chains / SHARE
+    antipodal states when the gripper's description asks for them in such a run
+    (`antipodal_seeds`, `antipodal_restarts`), else (or when none is found) None."""
+    gripper = cost.gripper
+    if not (gripper.antipodal_restarts if restart else gripper.antipodal_seeds):
         return None
     states = antipodal_states(
         cost, max(n_chains // SHARE, 1), np.random.default_rng([seed, STREAM])

@@ -137,9 +137,12 @@ class GripperDescription:
       which the object's sway in the hander's fingers takes up);
     - `antipodal_seeds`: a quarter of the annealing chains start from the opposition
       pairs placed across the object (`antipodal_seeds`), not at random (a parallel jaw:
-      its straddling grasps fill too thin a basin for the annealer to find). The
-      description's top-level `antipodal_seeds: true|false` (default false; in the URDF
-      form `closing.antipodal_seeds`, default true for a parallel jaw).
+      its straddling grasps fill too thin a basin for the annealer to find);
+      `antipodal_restarts`: only the restarts that follow a first run short of K do
+      (`grasp_search.search_until_k`; the KG-3: its first run anneals from random
+      states as the thesis did). The description's top-level `antipodal_seeds: true`
+      (both), `restarts` or `false` (neither, the default); in the URDF form
+      `closing.antipodal_seeds`, default true for a parallel jaw.
     """
 
     name: str
@@ -167,6 +170,13 @@ class GripperDescription:
     patch_contacts: bool = False
     approach_open: bool = False
     antipodal_seeds: bool = False
+    antipodal_restarts: bool = False
+
+
+def seed_fields(mode: tuple[bool, bool]) -> dict[str, bool]:
+    """The description's `antipodal_seeds` and `antipodal_restarts` of a
+    `FieldReader.seed_mode`."""
+    return {"antipodal_seeds": mode[0], "antipodal_restarts": mode[1]}
 
 
 def read_gripper_description(path: str | Path) -> GripperDescription:
@@ -206,8 +216,8 @@ class _Parser(FieldReader):
             opposition_pairs=pairs,
             underactuation=self.underactuation(doc, joint_names),
             **self.physical(doc),
-            antipodal_seeds=self.flag(
-                self.get(doc, "antipodal_seeds", "", False), "antipodal_seeds"
+            **seed_fields(
+                self.seed_mode(self.get(doc, "antipodal_seeds", "", False), "antipodal_seeds")
             ),
         )
 

@@ -56,9 +56,9 @@ Closing (`gripper_description.Underactuation`):
 gives its patch's corners as contacts (`GripperDescription.patch_contacts`).
 `closing.approach_open` (default true for `parallel_jaw`): the hand approaches a receiving
 grasp fully open (`GripperDescription.approach_open`).
-`closing.antipodal_seeds` (default true for `parallel_jaw`): a quarter of the annealing
-chains start from the opposition pairs placed across the object
-(`GripperDescription.antipodal_seeds`).
+`closing.antipodal_seeds` (default true for `parallel_jaw`; or `restarts`): a quarter of
+the annealing chains start from the opposition pairs placed across the object
+(`GripperDescription.antipodal_seeds`, `antipodal_restarts`).
 Each finger closes in the direction its proximal joint moves in the eigengrasps.
 """
 
@@ -83,6 +83,7 @@ from handoff_core.gripper_description import (
     Shape,
     Underactuation,
     _Parser,
+    seed_fields,
 )
 from handoff_core.paths import config_dir, package_data_path
 from handoff_core.transforms import invert_pose, make_pose, pose_from_xyz_rpy
@@ -329,14 +330,19 @@ class _UrdfParser(_Parser):
             **self.physical(doc),
             patch_contacts=self.jaw_flag(doc, "patch_contacts"),
             approach_open=self.jaw_flag(doc, "approach_open"),
-            antipodal_seeds=self.jaw_flag(doc, "antipodal_seeds"),
+            **seed_fields(
+                self.seed_mode(self.jaw_value(doc, "antipodal_seeds"), "closing.antipodal_seeds")
+            ),
         )
 
     def jaw_flag(self, doc: dict, key: str) -> bool:
         """`closing.<key>`, true or false (default: true for a parallel jaw)."""
+        return self.flag(self.jaw_value(doc, key), f"closing.{key}")
+
+    def jaw_value(self, doc: dict, key: str):
+        """`closing.<key>` as written (default: true for a parallel jaw)."""
         c = self.get(doc, "closing", "")
-        value = self.get(c, key, "closing", self.get(c, "kind", "closing") == "parallel_jaw")
-        return self.flag(value, f"closing.{key}")
+        return self.get(c, key, "closing", self.get(c, "kind", "closing") == "parallel_jaw")
 
     # ------------------------------------------------------------------ the tree
     def tree_from_urdf(self, doc, urdf, links, joints, palm_link, X_GL, spacing):

@@ -215,12 +215,13 @@ class HanderPlanner:
 
         def search(run_params: HanderParams) -> AnnealResult:
             t = time.perf_counter()
-            initial = initial_states(cost, run_params.n_chains, run_params.seed)
+            restart = run_params.seed != params.seed
+            initial = initial_states(cost, run_params.n_chains, run_params.seed, restart)
             result = search_pre_grasps(
                 cost,
                 run_params,
                 progress,
-                "annealing" if run_params.seed == params.seed else "annealing restart",
+                "annealing restart" if restart else "annealing",
                 check_fn=None if self.arm is None else feasible,
                 check_interval=params.ik_check_interval,
                 avoid_radius=params.avoid_radius,
