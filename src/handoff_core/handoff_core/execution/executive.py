@@ -107,7 +107,7 @@ from handoff_core.params import HanderParams, ReceiverParams
 from handoff_core.receiver_planner import ReceiverPlanner, moved_receivers
 from handoff_core.results import HandoffPlan, RankedGrasp, RejectionCode
 from handoff_core.scene import Scene, load_scene
-from handoff_core.sim.trial import CLOSER_PRE_GRASP, approach_posture, blend_posture
+from handoff_core.sim.trial import approach_posture, blend_posture, plan_from_closer
 from handoff_core.transforms import invert_pose
 
 ProgressFn = Callable[[str, str], None]
@@ -563,8 +563,9 @@ class HandoffExecutive(ReceiverPhase, ReleasePhase):
 
         The approach posture is as open as the table and the object allow
         (`sim.trial.approach_posture`) and the hand is planned in it; a pre-grasp or an
-        approach that collides (a low grasp near the table) is tried again from half,
-        then a quarter of `approach_distance`. Appends (rank, result) to `attempts`;
+        approach that collides (a low grasp near the table) or has no IK (a grasp near the
+        edge of the arm's reach) is tried again from half, then a quarter of
+        `approach_distance` (`sim.trial.CLOSER_PRE_GRASP`). Appends (rank, result) to `attempts`;
         returns (grasp, approach posture, result) or None.
         """
         p = self.params
@@ -580,17 +581,13 @@ class HandoffExecutive(ReceiverPhase, ReleasePhase):
         state = self._state(with_object=True)
         state.finger_positions[HANDER] = q_approach
         X_BO = self._X_B(HANDER, self.X_WO_rest)
-        for distance in p.approach_distance * np.array([1.0, 0.5, 0.25]):
-            result = self._plan(
-                HANDER,
-                "pose",
-                X_BO @ X_OG,
-                state,
-                approach_distance=float(distance),
+        result, _ = plan_from_closer(
+            lambda d: self._plan(
+                HANDER, "pose", X_BO @ X_OG, state, approach_distance=d,
                 seeds=(grasp.hander.q_arm,),
-            )
-            if result.code not in CLOSER_PRE_GRASP:
-                break
+            ),
+            p.approach_distance,
+        )  # fmt: skip
         attempts.append((grasp.rank, result))
         if not result.success:
             return None

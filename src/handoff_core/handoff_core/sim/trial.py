@@ -15,8 +15,8 @@ curve the planner checked; nothing is teleported after the start):
    hand modelled in that posture (IK of X_BP seeded with q_grasp, OMPL around the table,
    the object at its settled pose and the other arm, TOPP-RA, dense check) and the arm
    runs the plan's transit segment;
-   when the pre-grasp or the approach from it collides (CLOSER_PRE_GRASP codes), from
-   half, then a quarter of that distance;
+   when the pre-grasp or the approach from it collides or has no IK (CLOSER_PRE_GRASP
+   codes), from half, then a quarter of that distance;
 4. approach: the plan's straight approach segment from X_BP to X_BG, at a mean palm
    speed of at most `motion.approach_speed`;
 5. close: the fingers take the planned pre-grasp posture, then every finger closes
@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
@@ -156,9 +157,32 @@ class TrialResult:
         return out
 
 
-CLOSER_PRE_GRASP = (RejectionCode.GOAL_COLLISION, RejectionCode.APPROACH_COLLISION)
+CLOSER_PRE_GRASP = (
+    RejectionCode.GOAL_COLLISION,
+    RejectionCode.APPROACH_COLLISION,
+    RejectionCode.APPROACH_IK,
+    RejectionCode.NO_IK,
+)
 """A grasp motion failing for these reasons (the pre-grasp or the approach from it
-collides, e.g. with the table under a low grasp) is planned again from half as far."""
+collides, e.g. with the table under a low grasp; the pre-grasp is out of the arm's reach
+or the straight approach from it has no IK, e.g. a grasp near the edge of the workspace)
+is planned again from half as far. The grasp pose itself was IK-feasible in the plan
+(§3.2.2), so a nearer pre-grasp often is too."""
+CLOSER_FRACTIONS = (1.0, 0.5, 0.25)
+"""The pre-grasp distances tried, as fractions of the one asked for."""
+
+
+def plan_from_closer(
+    plan: Callable[[float], MotionResult], distance: float
+) -> tuple[MotionResult, float]:
+    """`plan(d)` at d = `distance` [m], then at each nearer `CLOSER_FRACTIONS` of it
+    while it fails for a `CLOSER_PRE_GRASP` reason; the last result and its d."""
+    for fraction in CLOSER_FRACTIONS:
+        d = fraction * distance
+        result = plan(d)
+        if result.code not in CLOSER_PRE_GRASP:
+            break
+    return result, d
 
 
 class TrialFailedError(Exception):
@@ -387,13 +411,14 @@ class GraspTrial:
         state.object_name = obj.name
         state.arm_positions[p.arm] = unit.arm.arm_positions()
         state.finger_positions[p.arm] = q_approach  # the hand as it moves
-        for distance in p.pre_grasp_distance * np.array([1.0, 0.5, 0.25]):
-            ranked = motion.plan_ranked_grasps(
-                p.arm, X_BO, [grasp.X_OG], state, distance, [grasp.q_arm]
-            )
-            result = ranked.attempts[0].result
-            if result.code not in CLOSER_PRE_GRASP:
-                break
+        result, distance = plan_from_closer(
+            lambda d: (
+                motion.plan_ranked_grasps(p.arm, X_BO, [grasp.X_OG], state, d, [grasp.q_arm])
+                .attempts[0]
+                .result
+            ),
+            p.pre_grasp_distance,
+        )
         r.planned["pre_grasp_distance"] = float(distance)
         grasp_motion = self._motion("transfer", result)
         r.timing["motion"] = time.perf_counter() - t_motion
