@@ -34,15 +34,20 @@ def cost_model(scene, planner, obj) -> HanderCostModel:
     return HanderCostModel(obj, planner.gripper, space, params.weights, params.vertex_k, table)
 
 
+def seeded_contacts(cost: HanderCostModel, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """`n` antipodal states of `seed`, checked feasible, and their virtual contacts in O."""
+    states = antipodal_states(cost, n, np.random.default_rng(seed))
+    assert states.shape == (n, cost.space.dimension)
+    assert np.all(cost.feasible(states))
+    X_OG, _a, q = cost.grasps(states)
+    return states, cost.contacts_in_object(X_OG, q)[0]
+
+
 def test_the_seeds_put_the_pads_on_opposite_faces_clear_of_the_box(panda_hander):
     scene, planner = panda_hander
     box = load_object("small_box")  # 9.9 x 7.1 x 5.7 cm: the jaw (8 cm) spans only 7.1
     cost = cost_model(scene, planner, box)
-    states = antipodal_states(cost, 8, np.random.default_rng(1))
-    assert states.shape == (8, cost.space.dimension)
-    assert np.all(cost.feasible(states))
-    X_OG, _a, q = cost.grasps(states)
-    p_OC, _n = cost.contacts_in_object(X_OG, q)
+    states, p_OC = seeded_contacts(cost, 8, 1)
     for pads in p_OC:  # the two pads' contacts, on the faces 7.1 cm apart (+-y)
         closest = box.closest_points(pads)
         assert np.all(np.abs(closest.distances) < 0.01)
@@ -95,12 +100,7 @@ def test_the_kg3_seeds_oppose_the_thumb_to_a_finger_across_the_large_box():
     scene = load_scene()
     planner = HanderPlanner.from_scene(scene, "hander")
     box = load_object("large_box")
-    cost = cost_model(scene, planner, box)
-    states = antipodal_states(cost, 8, np.random.default_rng(2))
-    assert states.shape == (8, cost.space.dimension)
-    assert np.all(cost.feasible(states))
-    X_OG, _a, q = cost.grasps(states)
-    p_OC, _n = cost.contacts_in_object(X_OG, q)
+    _states, p_OC = seeded_contacts(cost_model(scene, planner, box), 8, 2)
     names = planner.gripper.contact_names
     for pads in p_OC:
         closest = box.closest_points(pads)
