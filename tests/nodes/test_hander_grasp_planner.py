@@ -107,18 +107,20 @@ def latest_ranked_grasps(ros_node, timeout: float = 10.0) -> RankedGrasps:
 
 
 def test_no_grasp_found_counts_rejection_codes(planner, ros_node):
-    # 64 iterations on the cube (seed 0), then a restart of 32 for the missing K (issue
-    # 14) that finds no state the arm can pick and present (issue 13), which ends the
-    # search: every closed candidate is rejected, by code
+    # 64 iterations on the large box (seed 1), then restarts of 32 for the missing K
+    # (issue 14), some of their chains across the box (the KG-3's antipodal restarts):
+    # none of the closed candidates holds the box, so every one is rejected, by code
     node, client = planner
-    response = call(ros_node, client, scene_request("cube", n=64, k=1, seed=0), timeout=60.0)
+    request = scene_request("large_box", n=64, k=1, seed=1)
+    response = call(ros_node, client, request, timeout=60.0)
     assert not response.success and not response.result.grasps
     rejected = response.result.rejected
     codes = Counter(c.rejection_code for c in rejected)
-    assert codes == {RejectionCode.NO_FORCE_CLOSURE: 3, RejectionCode.NO_IK: 1}
+    assert codes == {RejectionCode.NO_FORCE_CLOSURE: 3, RejectionCode.CANNOT_HOLD_WEIGHT: 2}
     assert all(c.rejection_reason for c in rejected)
-    assert f"all {len(rejected)} candidates rejected (3 NO_FORCE_CLOSURE, 1 NO_IK)" in (
-        response.message
+    assert (
+        f"all {len(rejected)} candidates rejected (3 NO_FORCE_CLOSURE, 2 CANNOT_HOLD_WEIGHT)"
+        in (response.message)
     ), response.message
     published = latest_ranked_grasps(ros_node)
     assert published.request_id == response.result.request_id
