@@ -62,15 +62,6 @@ class FieldReader:
             raise self.fail(where, f"must be true or false, got {v!r}")
         return v
 
-    def seed_mode(self, v: Any, where: str) -> tuple[bool, bool]:
-        """An `antipodal_seeds` value: true (every annealing run), "restarts" (the
-        restarts only) or false, as (every run, restarts)."""
-        if v == "restarts":
-            return False, True
-        if not isinstance(v, bool):
-            raise self.fail(where, f"must be true, false or 'restarts', got {v!r}")
-        return v, v
-
     def vector(self, v: Any, n: int, where: str, positive: bool = False) -> np.ndarray:
         if not isinstance(v, list | tuple) or len(v) != n:
             raise self.fail(where, f"must be a list of {n} numbers, got {v!r}")

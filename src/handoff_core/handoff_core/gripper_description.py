@@ -173,12 +173,6 @@ class GripperDescription:
     antipodal_restarts: bool = False
 
 
-def seed_fields(mode: tuple[bool, bool]) -> dict[str, bool]:
-    """The description's `antipodal_seeds` and `antipodal_restarts` of a
-    `FieldReader.seed_mode`."""
-    return {"antipodal_seeds": mode[0], "antipodal_restarts": mode[1]}
-
-
 def read_gripper_description(path: str | Path) -> GripperDescription:
     """Read and validate a gripper description file (see `config/grippers/kg3.yaml`; one
     with a `urdf` field is read by `gripper_urdf.read_urdf_gripper`).
@@ -216,10 +210,18 @@ class _Parser(FieldReader):
             opposition_pairs=pairs,
             underactuation=self.underactuation(doc, joint_names),
             **self.physical(doc),
-            **seed_fields(
-                self.seed_mode(self.get(doc, "antipodal_seeds", "", False), "antipodal_seeds")
-            ),
+            **self.antipodal(self.get(doc, "antipodal_seeds", "", False), "antipodal_seeds"),
         )
+
+    def antipodal(self, value: Any, where: str) -> dict[str, bool]:
+        """The fields `antipodal_seeds` and `antipodal_restarts` of a description's
+        `antipodal_seeds` value: true (every annealing run), "restarts" (the restarts
+        only) or false (none)."""
+        if value == "restarts":
+            return {"antipodal_seeds": False, "antipodal_restarts": True}
+        if not isinstance(value, bool):
+            raise self.fail(where, f"must be true, false or 'restarts', got {value!r}")
+        return {"antipodal_seeds": value, "antipodal_restarts": value}
 
     def shapes(self, d: Any, link: str, where: str, default_spacing: float):
         out, spacing = [], []

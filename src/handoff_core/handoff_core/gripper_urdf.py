@@ -83,7 +83,6 @@ from handoff_core.gripper_description import (
     Shape,
     Underactuation,
     _Parser,
-    seed_fields,
 )
 from handoff_core.paths import config_dir, package_data_path
 from handoff_core.transforms import invert_pose, make_pose, pose_from_xyz_rpy
@@ -330,9 +329,7 @@ class _UrdfParser(_Parser):
             **self.physical(doc),
             patch_contacts=self.jaw_flag(doc, "patch_contacts"),
             approach_open=self.jaw_flag(doc, "approach_open"),
-            **seed_fields(
-                self.seed_mode(self.jaw_value(doc, "antipodal_seeds"), "closing.antipodal_seeds")
-            ),
+            **self.antipodal(self.jaw_value(doc, "antipodal_seeds"), "closing.antipodal_seeds"),
         )
 
     def jaw_flag(self, doc: dict, key: str) -> bool:

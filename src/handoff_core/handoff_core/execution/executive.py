@@ -565,8 +565,8 @@ class HandoffExecutive(ReceiverPhase, ReleasePhase):
         (`sim.trial.approach_posture`) and the hand is planned in it; a pre-grasp or an
         approach that collides (a low grasp near the table) or has no IK (a grasp near the
         edge of the arm's reach) is tried again from half, then a quarter of
-        `approach_distance` (`sim.trial.CLOSER_PRE_GRASP`). Appends (rank, result) to `attempts`;
-        returns (grasp, approach posture, result) or None.
+        `approach_distance` (`sim.trial.plan_from_closer`). Appends (rank, result) to
+        `attempts`; returns (grasp, approach posture, result) or None.
         """
         p = self.params
         gripper = self.hands.grippers[HANDER]
